@@ -1,0 +1,1 @@
+//! Examples and the `ptr` command-line tool.

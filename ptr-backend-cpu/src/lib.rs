@@ -1,0 +1,1 @@
+//! CPU backend: row-major tensors, faer matmul, rayon parallelism.

@@ -1,0 +1,1 @@
+//! wgpu backend: WGSL compute kernels (filled in by the GPU issue).

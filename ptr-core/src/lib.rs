@@ -1,0 +1,1 @@
+//! ptr-core: the framework (backend trait, tensors, autodiff, modules, optimisers, records). No domain code.
