@@ -19,6 +19,7 @@ pub mod pr;
 pub mod prediction;
 pub mod report;
 pub mod scenario_metrics;
+pub mod submission;
 
 pub use classify::{classify_track, TrajectoryType};
 pub use config::{MotionMetricsConfig, StepConfig};
