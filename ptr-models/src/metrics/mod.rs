@@ -15,6 +15,7 @@ pub mod config;
 pub mod error;
 pub mod geometry;
 pub mod motion;
+pub mod planning;
 pub mod pr;
 pub mod prediction;
 pub mod report;
