@@ -269,7 +269,7 @@ fn scenario_selection_and_ego_frame() {
     assert_eq!(test_steps(91), vec![10, 15, 20, 25, 30, 35, 40]);
     let err = select_agents(
         &Scenario {
-            sdc_track_index: 5,
+            sdc_track_index: 50,
             ..scenario.clone()
         },
         10,
