@@ -1,1 +1,4 @@
 //! Examples and the `ptr` command-line tool.
+
+pub mod bench_data;
+pub mod cli;

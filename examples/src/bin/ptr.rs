@@ -1,6 +1,46 @@
 //! The `ptr` command-line tool: one binary, one subcommand per job (inspect, synth, evaluate, ...).
+//!
+//! Each subcommand is a module of `ptr_examples::cli` with `pub struct Args` (clap) and
+//! `pub fn run(args: Args) -> Result<(), Box<dyn Error>>`. To add one, write the module and add one
+//! line to the `subcommands!` list below (`VariantName => module_name, "help text";`).
+
+use clap::{Parser, Subcommand};
+use ptr_examples::cli;
+
+macro_rules! subcommands {
+    ($($variant:ident => $module:ident, $about:literal;)*) => {
+        #[derive(Subcommand)]
+        enum Command {
+            $(#[command(about = $about)] $variant(cli::$module::Args),)*
+        }
+
+        fn dispatch(cmd: Command) -> Result<(), Box<dyn std::error::Error>> {
+            match cmd {
+                $(Command::$variant(a) => cli::$module::run(a),)*
+            }
+        }
+    };
+}
+
+subcommands! {
+    Inspect => inspect, "Print a JSON summary of each Scenario in WOMD TFRecord files";
+}
+
+#[derive(Parser)]
+#[command(
+    name = "ptr",
+    version,
+    about = "ptr-rs: motion prediction and planning tools"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
 
 fn main() {
-    eprintln!("ptr: no subcommands yet");
-    std::process::exit(2);
+    let cli = Cli::parse();
+    if let Err(e) = dispatch(cli.command) {
+        eprintln!("ptr: {e}");
+        std::process::exit(1);
+    }
 }

@@ -243,3 +243,192 @@ pub struct Scenario {
     pub objects_of_interest: Vec<i32>,
     pub tracks_to_predict: Vec<RequiredPrediction>,
 }
+
+// ---------------------------------------------------------------------------------------------------
+// Helpers (additive): lookups and structural validation.
+
+impl MapFeature {
+    /// The lane data, when this feature is a lane.
+    pub fn as_lane(&self) -> Option<&Lane> {
+        match &self.kind {
+            Some(MapFeatureKind::Lane(l)) => Some(l),
+            _ => None,
+        }
+    }
+
+    /// The feature's kind as the snake-case name of its proto oneof field (`lane`, `road_line`, ...).
+    pub fn kind_name(&self) -> Option<&'static str> {
+        self.kind.as_ref().map(MapFeatureKind::name)
+    }
+}
+
+impl MapFeatureKind {
+    /// The snake-case name of the proto oneof field.
+    pub fn name(&self) -> &'static str {
+        match self {
+            MapFeatureKind::Lane(_) => "lane",
+            MapFeatureKind::RoadLine { .. } => "road_line",
+            MapFeatureKind::RoadEdge { .. } => "road_edge",
+            MapFeatureKind::StopSign { .. } => "stop_sign",
+            MapFeatureKind::Crosswalk { .. } => "crosswalk",
+            MapFeatureKind::SpeedBump { .. } => "speed_bump",
+            MapFeatureKind::Driveway { .. } => "driveway",
+        }
+    }
+
+    /// Number of geometry points: polyline points, polygon points, 1 for a stop sign.
+    pub fn num_points(&self) -> usize {
+        match self {
+            MapFeatureKind::Lane(l) => l.polyline.len(),
+            MapFeatureKind::RoadLine { polyline, .. }
+            | MapFeatureKind::RoadEdge { polyline, .. } => polyline.len(),
+            MapFeatureKind::StopSign { .. } => 1,
+            MapFeatureKind::Crosswalk { polygon }
+            | MapFeatureKind::SpeedBump { polygon }
+            | MapFeatureKind::Driveway { polygon } => polygon.len(),
+        }
+    }
+}
+
+impl Track {
+    /// Number of valid states.
+    pub fn num_valid(&self) -> usize {
+        self.states.iter().filter(|s| s.valid).count()
+    }
+
+    /// The state at `step` if it exists and is valid.
+    pub fn valid_state(&self, step: usize) -> Option<&ObjectState> {
+        self.states.get(step).filter(|s| s.valid)
+    }
+}
+
+impl Scenario {
+    /// Index of the track with object id `id`.
+    pub fn track_index_by_id(&self, id: i32) -> Option<usize> {
+        self.tracks.iter().position(|t| t.id == id)
+    }
+
+    /// The track with object id `id`.
+    pub fn track_by_id(&self, id: i32) -> Option<&Track> {
+        self.tracks.iter().find(|t| t.id == id)
+    }
+
+    /// The self-driving car's track, when `sdc_track_index` is in range.
+    pub fn sdc_track(&self) -> Option<&Track> {
+        usize::try_from(self.sdc_track_index)
+            .ok()
+            .and_then(|i| self.tracks.get(i))
+    }
+
+    /// `current_time_index` as an index (0 when negative; `validate` rejects that).
+    pub fn current_index(&self) -> usize {
+        usize::try_from(self.current_time_index).unwrap_or(0)
+    }
+
+    /// Number of time steps (timestamps).
+    pub fn num_steps(&self) -> usize {
+        self.timestamps_seconds.len()
+    }
+
+    /// Map feature with id `id`.
+    pub fn map_feature_by_id(&self, id: i64) -> Option<&MapFeature> {
+        self.map_features.iter().find(|f| f.id == id)
+    }
+
+    /// All lanes, keyed by feature id (for lane-graph walks: entry/exit lanes and neighbours are ids).
+    pub fn lanes_by_id(&self) -> std::collections::HashMap<i64, &Lane> {
+        self.map_features
+            .iter()
+            .filter_map(|f| f.as_lane().map(|l| (f.id, l)))
+            .collect()
+    }
+
+    /// Map feature index keyed by id.
+    pub fn feature_index_by_id(&self) -> std::collections::HashMap<i64, usize> {
+        self.map_features
+            .iter()
+            .enumerate()
+            .map(|(i, f)| (f.id, i))
+            .collect()
+    }
+
+    /// Tracks to predict as `(track index, &Track, difficulty)`, skipping out-of-range indices.
+    pub fn predicted_tracks(&self) -> impl Iterator<Item = (usize, &Track, Difficulty)> + '_ {
+        self.tracks_to_predict.iter().filter_map(|r| {
+            let i = usize::try_from(r.track_index).ok()?;
+            self.tracks.get(i).map(|t| (i, t, r.difficulty))
+        })
+    }
+
+    /// Structural checks that models and metrics rely on; the error names the field, e.g.
+    /// `tracks[3] (id 17): 90 states, expected 91`. Checks: every track has one state per timestamp,
+    /// dynamic map states are absent or one per timestamp, `current_time_index`, `sdc_track_index` and
+    /// `tracks_to_predict` are in range, timestamps and valid states are finite, track ids unique.
+    /// Map references (lane ids) are not checked: real files contain dangling ones.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.timestamps_seconds.len();
+        if let Some(i) = self.timestamps_seconds.iter().position(|t| !t.is_finite()) {
+            return Err(format!("timestamps_seconds[{i}] is not finite"));
+        }
+        if n > 0 && !(0..n as i64).contains(&(self.current_time_index as i64)) {
+            return Err(format!(
+                "current_time_index {} out of range for {n} timestamps",
+                self.current_time_index
+            ));
+        }
+        let mut ids = std::collections::HashSet::with_capacity(self.tracks.len());
+        for (ti, t) in self.tracks.iter().enumerate() {
+            if t.states.len() != n {
+                return Err(format!(
+                    "tracks[{ti}] (id {}): {} states, expected {n}",
+                    t.id,
+                    t.states.len()
+                ));
+            }
+            if !ids.insert(t.id) {
+                return Err(format!("tracks[{ti}]: duplicate track id {}", t.id));
+            }
+            for (si, s) in t.states.iter().enumerate() {
+                if s.valid {
+                    let finite = s.center_x.is_finite()
+                        && s.center_y.is_finite()
+                        && s.center_z.is_finite()
+                        && s.heading.is_finite()
+                        && s.velocity_x.is_finite()
+                        && s.velocity_y.is_finite()
+                        && s.length.is_finite()
+                        && s.width.is_finite()
+                        && s.height.is_finite();
+                    if !finite {
+                        return Err(format!("tracks[{ti}] (id {}).states[{si}]: valid state with a non-finite value", t.id));
+                    }
+                }
+            }
+        }
+        let d = self.dynamic_map_states.len();
+        if d != 0 && d != n {
+            return Err(format!(
+                "dynamic_map_states: {d} entries, expected {n} (one per timestamp) or none"
+            ));
+        }
+        if !self.tracks.is_empty()
+            && !(0..self.tracks.len() as i64).contains(&(self.sdc_track_index as i64))
+        {
+            return Err(format!(
+                "sdc_track_index {} out of range for {} tracks",
+                self.sdc_track_index,
+                self.tracks.len()
+            ));
+        }
+        for (i, r) in self.tracks_to_predict.iter().enumerate() {
+            if !(0..self.tracks.len() as i64).contains(&(r.track_index as i64)) {
+                return Err(format!(
+                    "tracks_to_predict[{i}].track_index {} out of range for {} tracks",
+                    r.track_index,
+                    self.tracks.len()
+                ));
+            }
+        }
+        Ok(())
+    }
+}
