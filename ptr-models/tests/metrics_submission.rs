@@ -2,8 +2,6 @@
 //! conversion into metrics-side predictions follows `ConvertChallengePredictions`
 //! (womd_metric_test_vectors.md section D); corrupt and truncated files give errors.
 
-mod metrics_fixtures;
-
 use std::path::Path;
 
 use prost::Message;
@@ -19,7 +17,9 @@ fn traj(x: &[f32], y: &[f32]) -> Option<Trajectory> {
 
 #[test]
 fn seed7_submission_decodes() {
-    let Some(path) = metrics_fixtures::fixture("womd/submission_seed7.binproto") else {
+    let Some(path) =
+        ptr_models::scenario::fixtures::require_fixture("womd/submission_seed7.binproto")
+    else {
         return;
     };
     let sub = read_submission(&path).unwrap();
@@ -48,7 +48,9 @@ fn seed7_submission_decodes() {
 
 #[test]
 fn truncated_submission_is_an_error() {
-    let Some(path) = metrics_fixtures::fixture("womd/submission_seed7.binproto") else {
+    let Some(path) =
+        ptr_models::scenario::fixtures::require_fixture("womd/submission_seed7.binproto")
+    else {
         return;
     };
     let bytes = std::fs::read(&path).unwrap();
@@ -65,7 +67,9 @@ fn truncated_submission_is_an_error() {
 
 #[test]
 fn corrupt_submission_is_an_error() {
-    let Some(path) = metrics_fixtures::fixture("womd/submission_seed7.binproto") else {
+    let Some(path) =
+        ptr_models::scenario::fixtures::require_fixture("womd/submission_seed7.binproto")
+    else {
         return;
     };
     let mut bytes = std::fs::read(&path).unwrap();

@@ -13,6 +13,7 @@
 pub mod classify;
 pub mod config;
 pub mod error;
+pub mod evaluate;
 pub mod geometry;
 pub mod motion;
 pub mod planning;
