@@ -173,3 +173,47 @@ fn scenario_without_predictions_is_an_error_unless_allowed() {
     assert!(report.breakdowns.values().all(|b| b.is_empty()));
     assert_eq!(report.average.min_ade, -1.0);
 }
+
+/// The logged future as the only mode: zero displacement, no miss, AP 1 in every bucket.
+#[test]
+fn ground_truth_as_prediction_is_perfect() {
+    use ptr_models::metrics::submission::*;
+    let Some(path) = require_fixture("womd/motion_data_one_scenario.tfrecord") else {
+        return;
+    };
+    let scenario = ptr_models::scenario::read_scenarios(&path)
+        .unwrap()
+        .remove(0);
+    let predictions = scenario
+        .tracks_to_predict
+        .iter()
+        .map(|r| {
+            let track = &scenario.tracks[r.track_index as usize];
+            let future: Vec<[f32; 2]> = track.states[11..]
+                .iter()
+                .map(|s| [s.center_x as f32, s.center_y as f32])
+                .collect();
+            single_object_prediction_10hz(track.id, &[(1.0, future)]).unwrap()
+        })
+        .collect();
+    let sub = MotionChallengeSubmission {
+        submission_type: SubmissionType::MotionPrediction as i32,
+        scenario_predictions: vec![ChallengeScenarioPredictions {
+            scenario_id: scenario.scenario_id.clone(),
+            prediction: Some(PredictionPayload::SinglePredictions(PredictionSet {
+                predictions,
+            })),
+        }],
+        ..Default::default()
+    };
+    let report = evaluate_submission(path.to_str().unwrap(), &sub, false).unwrap();
+    println!("{}", serde_json::to_string_pretty(&report).unwrap());
+    for (name, b) in &report.breakdowns {
+        if b.is_empty() {
+            continue;
+        }
+        // Centres pass through f32 (about 5e-4 m at |x| ~ 7800 m).
+        assert!(b.min_ade < 1e-3 && b.min_fde < 1e-3, "{name}: {b:?}");
+        assert_eq!((b.miss_rate, b.map, b.soft_map), (0.0, 1.0, 1.0), "{name}");
+    }
+}

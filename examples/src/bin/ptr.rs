@@ -24,6 +24,7 @@ macro_rules! subcommands {
 
 subcommands! {
     Inspect => inspect, "Print a JSON summary of each Scenario in WOMD TFRecord files";
+    Evaluate => evaluate, "WOMD motion metrics of a submission or a baseline (JSON)";
 }
 
 #[derive(Parser)]

@@ -1,4 +1,5 @@
 //! Subcommands of the `ptr` binary (see `src/bin/ptr.rs`): one module per subcommand, each with
 //! `pub struct Args` (clap) and `pub fn run(Args) -> Result<(), Box<dyn Error>>`.
 
+pub mod evaluate;
 pub mod inspect;

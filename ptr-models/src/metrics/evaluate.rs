@@ -36,6 +36,8 @@ pub enum EvalError {
     Metrics(#[from] MetricsError),
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Baseline(#[from] super::baselines::BaselineError),
     #[error("submission has predictions for scenario {scenario_id} more than once")]
     DuplicatePredictions { scenario_id: String },
     #[error("scenario {scenario_id} appears more than once in the scenario files")]
@@ -142,4 +144,77 @@ pub fn evaluate_submission(
         eval.add_scenario(&scenario?)?;
     }
     eval.finish(allow_missing)
+}
+
+/// What a baseline evaluation produces.
+#[derive(Debug)]
+pub struct BaselineEvaluation {
+    pub report: MotionMetricsReport,
+    /// The baseline's submission, when asked to keep it.
+    pub submission: Option<MotionChallengeSubmission>,
+    /// Open-loop planning metrics over the protocol's test steps, when asked for.
+    pub planning: Option<super::planning::PlanningReport>,
+    /// Planning instances skipped (the SDC invalid at the step, or too few future states).
+    pub planning_skipped: usize,
+    pub scenarios: usize,
+}
+
+/// Runs a baseline over `scenarios` and evaluates it like a submission (challenge config), and
+/// optionally on the open-loop planning protocol.
+pub fn evaluate_baseline(
+    scenarios: impl IntoIterator<Item = Result<Scenario, ScenarioError>>,
+    baseline: super::baselines::Baseline,
+    keep_submission: bool,
+    planning: bool,
+) -> Result<BaselineEvaluation, EvalError> {
+    use super::baselines::{empty_submission, planning_instance, scenario_predictions};
+    use super::planning::{evaluate_instance, test_steps, PlanningAccumulator};
+    let config = MotionMetricsConfig::challenge();
+    let mut stats = BucketedStats::default();
+    let mut kept = keep_submission.then(|| empty_submission(baseline));
+    let mut seen = BTreeSet::new();
+    let mut acc = PlanningAccumulator::default();
+    let (mut planning_skipped, mut n) = (0, 0);
+    for scenario in scenarios {
+        let scenario = scenario?;
+        if !seen.insert(scenario.scenario_id.clone()) {
+            return Err(EvalError::DuplicateScenario {
+                scenario_id: scenario.scenario_id,
+            });
+        }
+        let csp = scenario_predictions(&scenario, baseline)?;
+        let one = MotionChallengeSubmission {
+            scenario_predictions: vec![csp],
+            ..empty_submission(baseline)
+        };
+        let preds = &one.to_scenario_predictions()?[0];
+        stats.merge(&compute_scenario_stats(
+            &config,
+            &scenario,
+            preds,
+            Some(PredictionKind::Motion),
+        )?);
+        if let Some(sub) = &mut kept {
+            sub.scenario_predictions.extend(one.scenario_predictions);
+        }
+        if planning {
+            for t in test_steps(scenario.timestamps_seconds.len()) {
+                match planning_instance(&scenario, t, baseline) {
+                    Ok(inst) => match evaluate_instance(&inst) {
+                        Ok(m) => acc.add(&m),
+                        Err(_) => planning_skipped += 1,
+                    },
+                    Err(_) => planning_skipped += 1,
+                }
+            }
+        }
+        n += 1;
+    }
+    Ok(BaselineEvaluation {
+        report: MotionMetricsReport::from_stats(&config, &stats),
+        submission: kept,
+        planning: planning.then(|| acc.report()),
+        planning_skipped,
+        scenarios: n,
+    })
 }

@@ -10,6 +10,7 @@
 //!   (`shared/reference/gameformer_dipp.md` section 2).
 //! - `baselines`: constant-velocity and constant-turn-rate predictors.
 
+pub mod baselines;
 pub mod classify;
 pub mod config;
 pub mod error;
