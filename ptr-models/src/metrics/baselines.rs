@@ -1,6 +1,6 @@
 //! Physics baselines that every learned model must beat: constant velocity (CV) and constant turn
 //! rate (CTR). Each produces 6 modes per object from perturbations of the current speed and yaw
-//! rate, at 10 Hz over the 8 s future, and so submissions in the official format (through the same
+//! rate (`CV_MODES`, `CTR_MODES`), at 10 Hz over the 8 s future, and so submissions in the official format (through the same
 //! 10 Hz -> 2 Hz conversion a model's output takes) and ego plans for the planning metrics.
 
 use super::geometry::normalize_angle;
@@ -44,47 +44,59 @@ impl Baseline {
     }
 }
 
-/// One mode: a factor on the speed, an offset on the yaw rate (rad/s), and its confidence.
+/// One mode: factors on the speed and on the estimated yaw rate, an offset on the yaw rate (rad/s),
+/// and its confidence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mode {
     pub speed_factor: f64,
+    pub yaw_rate_factor: f64,
     pub yaw_rate_offset: f64,
     pub confidence: f32,
 }
 
-/// The 6 modes: the nominal motion, slower and faster, turning gently either way, and nearly stopped.
-pub const MODES: [Mode; 6] = [
+const fn mode(
+    speed_factor: f64,
+    yaw_rate_factor: f64,
+    yaw_rate_offset: f64,
+    confidence: f32,
+) -> Mode {
     Mode {
-        speed_factor: 1.0,
-        yaw_rate_offset: 0.0,
-        confidence: 0.35,
-    },
-    Mode {
-        speed_factor: 0.8,
-        yaw_rate_offset: 0.0,
-        confidence: 0.15,
-    },
-    Mode {
-        speed_factor: 1.2,
-        yaw_rate_offset: 0.0,
-        confidence: 0.15,
-    },
-    Mode {
-        speed_factor: 1.0,
-        yaw_rate_offset: 0.06,
-        confidence: 0.125,
-    },
-    Mode {
-        speed_factor: 1.0,
-        yaw_rate_offset: -0.06,
-        confidence: 0.125,
-    },
-    Mode {
-        speed_factor: 0.3,
-        yaw_rate_offset: 0.0,
-        confidence: 0.1,
-    },
+        speed_factor,
+        yaw_rate_factor,
+        yaw_rate_offset,
+        confidence,
+    }
+}
+
+/// CV's 6 modes: nominal, slower, faster, turning gently either way, nearly stopped.
+pub const CV_MODES: [Mode; 6] = [
+    mode(1.0, 0.0, 0.0, 0.35),
+    mode(0.8, 0.0, 0.0, 0.15),
+    mode(1.2, 0.0, 0.0, 0.15),
+    mode(1.0, 0.0, 0.06, 0.125),
+    mode(1.0, 0.0, -0.06, 0.125),
+    mode(0.3, 0.0, 0.0, 0.1),
 ];
+
+/// CTR's 6 modes: nominal, slower, faster, half the turn rate, no turn (a turn that ends), nearly
+/// stopped. Holding a turn rate for 8 s overshoots most real turns, hence the two straighter modes.
+pub const CTR_MODES: [Mode; 6] = [
+    mode(1.0, 1.0, 0.0, 0.35),
+    mode(0.8, 1.0, 0.0, 0.15),
+    mode(1.2, 1.0, 0.0, 0.15),
+    mode(1.0, 0.5, 0.0, 0.125),
+    mode(1.0, 0.0, 0.0, 0.125),
+    mode(0.3, 1.0, 0.0, 0.1),
+];
+
+impl Baseline {
+    pub fn modes(self) -> &'static [Mode; 6] {
+        match self {
+            Self::ConstantVelocity => &CV_MODES,
+            Self::ConstantTurnRate => &CTR_MODES,
+        }
+    }
+}
 
 /// Errors of the baselines.
 #[derive(Debug, thiserror::Error)]
@@ -183,7 +195,8 @@ pub fn predict_track(
 ) -> Option<Vec<(f32, Vec<[f32; 2]>)>> {
     let k = kinematics(track, current, baseline)?;
     Some(
-        MODES
+        baseline
+            .modes()
             .iter()
             .map(|m| {
                 let pts = rollout(&k, m, FUTURE_STEPS_10HZ);
@@ -249,7 +262,7 @@ pub fn planning_instance(
     let (sdc, frame, neighbours) = select_agents(scenario, t)?;
     let nominal = |track: &Track| -> Vec<[f64; 2]> {
         match kinematics(track, t, baseline) {
-            Some(k) => rollout(&k, &MODES[0], PLAN_STEPS)
+            Some(k) => rollout(&k, &baseline.modes()[0], PLAN_STEPS)
                 .iter()
                 .map(|p| frame.point(p[0], p[1]))
                 .collect(),
