@@ -24,6 +24,8 @@ macro_rules! subcommands {
 
 subcommands! {
     Inspect => inspect, "Print a JSON summary of each Scenario in WOMD TFRecord files";
+    Synth => synth, "Write synthetic WOMD TFRecord shards";
+    SynthStats => synth_stats, "Print realism statistics (JSON) of Scenario shards matching a glob";
 }
 
 #[derive(Parser)]

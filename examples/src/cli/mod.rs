@@ -2,3 +2,5 @@
 //! `pub struct Args` (clap) and `pub fn run(Args) -> Result<(), Box<dyn Error>>`.
 
 pub mod inspect;
+pub mod synth;
+pub mod synth_stats;

@@ -13,6 +13,7 @@ pub mod proto;
 pub mod reader;
 pub mod rng;
 pub mod summary;
+pub mod synth;
 pub mod tfrecord;
 pub mod types;
 

@@ -1,0 +1,52 @@
+//! `ptr synth --out DIR --scenarios N --seed S [--shard-size K] [--stats]`: writes synthetic WOMD
+//! TFRecord shards `DIR/synth-00000-of-0000M.tfrecord` (same seed, byte-identical output); with
+//! `--stats`, also prints the realism statistics of what it wrote (see `ptr synth-stats`).
+
+use std::error::Error;
+use std::path::PathBuf;
+
+use ptr_models::scenario::synth::{synth_stats, write_dataset, SynthConfig};
+use ptr_models::scenario::DatasetReader;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output directory (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of scenarios.
+    #[arg(long, default_value_t = 64)]
+    pub scenarios: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Scenarios per shard.
+    #[arg(long, default_value_t = 64)]
+    pub shard_size: usize,
+    /// Traffic density factor (1.0: about one vehicle per 35 m of lane).
+    #[arg(long, default_value_t = 1.0)]
+    pub density: f64,
+    /// Print statistics of the written scenarios as JSON.
+    #[arg(long)]
+    pub stats: bool,
+}
+
+pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
+    let mut cfg = SynthConfig::default();
+    cfg.traffic.density = args.density;
+    let t = std::time::Instant::now();
+    let paths = write_dataset(&args.out, &cfg, args.scenarios, args.seed, args.shard_size)?;
+    eprintln!(
+        "wrote {} scenarios in {} shard(s) to {} in {:.2} s",
+        args.scenarios,
+        paths.len(),
+        args.out.display(),
+        t.elapsed().as_secs_f64()
+    );
+    if args.stats {
+        let scenarios = DatasetReader::from_files(paths).collect::<Result<Vec<_>, _>>()?;
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&synth_stats(&scenarios))?
+        );
+    }
+    Ok(())
+}
