@@ -3,3 +3,5 @@
 
 pub mod evaluate;
 pub mod inspect;
+pub mod synth;
+pub mod synth_stats;
