@@ -170,3 +170,33 @@ fn baselines_on_the_real_scenario() {
         );
     }
 }
+
+/// Both baselines on a small synthetic set (the `data` branch's generator): every scenario
+/// evaluates without error and the breakdowns with data hold sane values.
+#[test]
+fn baselines_on_synthetic_scenarios() {
+    use ptr_models::scenario::synth::{generate_dataset, SynthConfig};
+    let scenarios = generate_dataset(&SynthConfig::default(), 12, 2024);
+    for baseline in [Baseline::ConstantVelocity, Baseline::ConstantTurnRate] {
+        let eval =
+            evaluate_baseline(scenarios.iter().cloned().map(Ok), baseline, false, true).unwrap();
+        assert_eq!(eval.scenarios, 12);
+        println!(
+            "{} synthetic: {}",
+            baseline.name(),
+            serde_json::to_string(&eval.report).unwrap()
+        );
+        println!(
+            "{} synthetic planning: {}",
+            baseline.name(),
+            serde_json::to_string(&eval.planning).unwrap()
+        );
+        let v = eval.report.get("TYPE_VEHICLE_15").unwrap();
+        assert!(!v.is_empty(), "synthetic scenarios predict vehicles");
+        assert!(v.min_ade > 0.0 && v.min_ade.is_finite(), "{v:?}");
+        assert!(
+            (0.0..=1.0).contains(&v.miss_rate) && (0.0..=1.0).contains(&v.map),
+            "{v:?}"
+        );
+    }
+}
