@@ -111,3 +111,95 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    //! The subcommand end to end on the shared real scenario: the seed-7 submission's JSON equals
+    //! the official evaluator's numbers (1e-5, float32 values), a baseline's written submission
+    //! evaluates to the baseline's own numbers, and a corrupt submission is an error naming the file.
+
+    use super::*;
+    use ptr_models::scenario::fixtures::require_fixture;
+
+    fn args(scenarios: &str) -> Args {
+        Args {
+            scenarios: scenarios.to_string(),
+            submission: None,
+            baseline: None,
+            write_submission: None,
+            planning: false,
+            allow_missing: false,
+            skip_bad: false,
+            output: None,
+        }
+    }
+
+    fn read_json(path: &std::path::Path) -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn seed7_submission_json_matches_official() {
+        let (Some(scen), Some(sub), Some(official)) = (
+            require_fixture("womd/motion_data_one_scenario.tfrecord"),
+            require_fixture("womd/submission_seed7.binproto"),
+            require_fixture("womd/submission_seed7.official_metrics.json"),
+        ) else {
+            return;
+        };
+        let out = std::env::temp_dir().join("ptr_evaluate_cli_seed7.json");
+        let mut a = args(scen.to_str().unwrap());
+        a.submission = Some(sub);
+        a.output = Some(out.clone());
+        run(a).unwrap();
+        let ours = read_json(&out);
+        let _ = std::fs::remove_file(&out);
+        let official = read_json(&official);
+        for (name, metrics) in official.as_object().unwrap() {
+            for (key, want) in metrics.as_object().unwrap() {
+                let got = ours[name][key].as_f64().unwrap_or(f64::NAN);
+                assert!((got - want.as_f64().unwrap()).abs() <= 1e-5, "{name}.{key}: {got} vs {want}");
+            }
+        }
+        assert!(ours["average"]["soft_map"].is_number());
+    }
+
+    #[test]
+    fn baseline_submission_round_trip_and_planning() {
+        let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else { return };
+        let dir = std::env::temp_dir();
+        let (sub, out1, out2) = (
+            dir.join("ptr_evaluate_cli_cv.binproto"),
+            dir.join("ptr_evaluate_cli_cv.json"),
+            dir.join("ptr_evaluate_cli_cv_again.json"),
+        );
+        let mut a = args(scen.to_str().unwrap());
+        a.baseline = Some("cv".into());
+        a.write_submission = Some(sub.clone());
+        a.planning = true;
+        a.output = Some(out1.clone());
+        run(a).unwrap();
+        let mut b = args(scen.to_str().unwrap());
+        b.submission = Some(sub.clone());
+        b.output = Some(out2.clone());
+        run(b).unwrap();
+        let (first, again) = (read_json(&out1), read_json(&out2));
+        for p in [&sub, &out1, &out2] {
+            let _ = std::fs::remove_file(p);
+        }
+        assert_eq!(first["motion"], again);
+        assert_eq!(first["planning"]["instances"], 7);
+    }
+
+    #[test]
+    fn corrupt_submission_is_an_error() {
+        let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else { return };
+        let bad = std::env::temp_dir().join("ptr_evaluate_cli_corrupt.binproto");
+        std::fs::write(&bad, [0x0a, 0xff, 0xff, 0x01, 0x02]).unwrap();
+        let mut a = args(scen.to_str().unwrap());
+        a.submission = Some(bad.clone());
+        let err = run(a).unwrap_err().to_string();
+        let _ = std::fs::remove_file(&bad);
+        assert!(err.contains("ptr_evaluate_cli_corrupt.binproto"), "{err}");
+    }
+}
