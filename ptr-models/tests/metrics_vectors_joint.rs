@@ -45,7 +45,9 @@ fn state(x: f64, y: f64, heading: f32, v: (f32, f32)) -> ObjectState {
     }
 }
 
-/// `CreateTestScenario()`: velocities only on state 0, no box sizes.
+/// `CreateTestScenario()`: velocities only on state 0, no box sizes. The headings are upstream's
+/// literals, kept verbatim even where f32 cannot hold all their digits.
+#[allow(clippy::excessive_precision)]
 fn test_scenario() -> Scenario {
     let track = |id, pts: [(f64, f64); 5], heading: f32, v0: (f32, f32)| Track {
         id,

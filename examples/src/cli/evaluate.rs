@@ -158,7 +158,10 @@ mod tests {
         for (name, metrics) in official.as_object().unwrap() {
             for (key, want) in metrics.as_object().unwrap() {
                 let got = ours[name][key].as_f64().unwrap_or(f64::NAN);
-                assert!((got - want.as_f64().unwrap()).abs() <= 1e-5, "{name}.{key}: {got} vs {want}");
+                assert!(
+                    (got - want.as_f64().unwrap()).abs() <= 1e-5,
+                    "{name}.{key}: {got} vs {want}"
+                );
             }
         }
         assert!(ours["average"]["soft_map"].is_number());
@@ -166,7 +169,9 @@ mod tests {
 
     #[test]
     fn baseline_submission_round_trip_and_planning() {
-        let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else { return };
+        let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else {
+            return;
+        };
         let dir = std::env::temp_dir();
         let (sub, out1, out2) = (
             dir.join("ptr_evaluate_cli_cv.binproto"),
@@ -193,7 +198,9 @@ mod tests {
 
     #[test]
     fn corrupt_submission_is_an_error() {
-        let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else { return };
+        let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else {
+            return;
+        };
         let bad = std::env::temp_dir().join("ptr_evaluate_cli_corrupt.binproto");
         std::fs::write(&bad, [0x0a, 0xff, 0xff, 0x01, 0x02]).unwrap();
         let mut a = args(scen.to_str().unwrap());

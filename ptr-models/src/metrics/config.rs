@@ -55,7 +55,9 @@ impl MotionMetricsConfig {
             return bad("steps per second must be positive".into());
         }
         if self.prediction_steps_per_second > self.track_steps_per_second
-            || self.track_steps_per_second % self.prediction_steps_per_second != 0
+            || !self
+                .track_steps_per_second
+                .is_multiple_of(self.prediction_steps_per_second)
         {
             return bad(format!(
                 "track_steps_per_second {} must be a multiple of prediction_steps_per_second {}",
