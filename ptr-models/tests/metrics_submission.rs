@@ -226,3 +226,41 @@ fn subsample_80_to_16() {
     let j = joint_prediction_10hz(&[(1.0, vec![(1, future.clone()), (2, future)])]).unwrap();
     assert_eq!(j.joint_trajectories[0].trajectories[1].object_id, 2);
 }
+
+/// The shards of one submission concatenate; shards of different types are an error.
+#[test]
+fn submission_shards_concatenate() {
+    let dir = std::env::temp_dir();
+    let shard = |i: usize, t: SubmissionType| {
+        let sub = MotionChallengeSubmission {
+            submission_type: t as i32,
+            scenario_predictions: vec![ChallengeScenarioPredictions {
+                scenario_id: format!("s{i}"),
+                prediction: Some(PredictionPayload::SinglePredictions(
+                    PredictionSet::default(),
+                )),
+            }],
+            ..Default::default()
+        };
+        let p = dir.join(format!("ptr_metrics_shard_{i}.binproto"));
+        write_submission(&p, &sub).unwrap();
+        p
+    };
+    let paths = vec![
+        shard(0, SubmissionType::MotionPrediction),
+        shard(1, SubmissionType::MotionPrediction),
+        shard(2, SubmissionType::InteractionPrediction),
+    ];
+    let merged = read_submissions(&paths[..2]).unwrap();
+    let ids: Vec<&str> = merged
+        .scenario_predictions
+        .iter()
+        .map(|s| s.scenario_id.as_str())
+        .collect();
+    assert_eq!(ids, ["s0", "s1"]);
+    let err = read_submissions(&paths).unwrap_err();
+    assert!(matches!(err, SubmissionError::TypeMismatch { .. }), "{err}");
+    for p in paths {
+        let _ = std::fs::remove_file(p);
+    }
+}

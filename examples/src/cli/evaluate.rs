@@ -16,7 +16,7 @@ use std::path::PathBuf;
 
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::{evaluate_baseline, SubmissionEvaluator};
-use ptr_models::metrics::submission::{read_submission, write_submission};
+use ptr_models::metrics::submission::{read_submissions, write_submission};
 use ptr_models::metrics::MotionMetricsConfig;
 use ptr_models::scenario::DatasetReader;
 
@@ -88,11 +88,10 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
             None => serde_json::to_string_pretty(&eval.report)?,
         }
     } else {
-        let path = args
-            .submission
-            .as_ref()
-            .ok_or("--submission or --baseline is required")?;
-        let submission = read_submission(path)?;
+        if args.submission.is_empty() {
+            return Err("--submission or --baseline is required".into());
+        }
+        let submission = read_submissions(&args.submission)?;
         let mut eval = SubmissionEvaluator::new(MotionMetricsConfig::challenge(), &submission)?;
         let mut reader = reader;
         for scenario in reader.by_ref() {
@@ -124,7 +123,7 @@ mod tests {
     fn args(scenarios: &str) -> Args {
         Args {
             scenarios: scenarios.to_string(),
-            submission: None,
+            submission: Vec::new(),
             baseline: None,
             write_submission: None,
             planning: false,
@@ -149,7 +148,7 @@ mod tests {
         };
         let out = std::env::temp_dir().join("ptr_evaluate_cli_seed7.json");
         let mut a = args(scen.to_str().unwrap());
-        a.submission = Some(sub);
+        a.submission = vec![sub];
         a.output = Some(out.clone());
         run(a).unwrap();
         let ours = read_json(&out);
@@ -185,7 +184,7 @@ mod tests {
         a.output = Some(out1.clone());
         run(a).unwrap();
         let mut b = args(scen.to_str().unwrap());
-        b.submission = Some(sub.clone());
+        b.submission = vec![sub.clone()];
         b.output = Some(out2.clone());
         run(b).unwrap();
         let (first, again) = (read_json(&out1), read_json(&out2));
@@ -204,7 +203,7 @@ mod tests {
         let bad = std::env::temp_dir().join("ptr_evaluate_cli_corrupt.binproto");
         std::fs::write(&bad, [0x0a, 0xff, 0xff, 0x01, 0x02]).unwrap();
         let mut a = args(scen.to_str().unwrap());
-        a.submission = Some(bad.clone());
+        a.submission = vec![bad.clone()];
         let err = run(a).unwrap_err().to_string();
         let _ = std::fs::remove_file(&bad);
         assert!(err.contains("ptr_evaluate_cli_corrupt.binproto"), "{err}");

@@ -148,6 +148,12 @@ pub enum SubmissionError {
     },
     #[error("submission has unknown submission_type {0}")]
     UnknownType(i32),
+    #[error("{}: submission_type {found} differs from the first file's {expected}", path.display())]
+    TypeMismatch {
+        path: PathBuf,
+        expected: i32,
+        found: i32,
+    },
     #[error("scenario {scenario_id}: no predictions (neither single_predictions nor joint_prediction is set)")]
     NoPayload { scenario_id: String },
     #[error("scenario {scenario_id}: {found} predictions in a {expected} submission")]
@@ -202,6 +208,30 @@ pub fn write_submission(
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// Reads the shards of one submission (the challenge's tarball holds several `.binproto` files)
+/// and concatenates their scenario predictions; the metadata is the first file's. Shards must agree
+/// on `submission_type`.
+pub fn read_submissions(paths: &[PathBuf]) -> Result<MotionChallengeSubmission, SubmissionError> {
+    let mut merged: Option<MotionChallengeSubmission> = None;
+    for path in paths {
+        let sub = read_submission(path)?;
+        match &mut merged {
+            None => merged = Some(sub),
+            Some(m) => {
+                if m.submission_type != sub.submission_type {
+                    return Err(SubmissionError::TypeMismatch {
+                        path: path.clone(),
+                        expected: m.submission_type,
+                        found: sub.submission_type,
+                    });
+                }
+                m.scenario_predictions.extend(sub.scenario_predictions);
+            }
+        }
+    }
+    Ok(merged.unwrap_or_default())
 }
 
 fn kind_name(p: &PredictionPayload) -> PredictionKind {
