@@ -25,13 +25,10 @@ pub struct Args {
     /// Glob of WOMD Scenario TFRecord shards (quote it).
     #[arg(long)]
     pub scenarios: String,
-    /// The MotionChallengeSubmission (.binproto) to evaluate.
-    #[arg(
-        long,
-        required_unless_present = "baseline",
-        conflicts_with = "baseline"
-    )]
-    pub submission: Option<PathBuf>,
+    /// The MotionChallengeSubmission (.binproto) to evaluate; several files (the shards of one
+    /// submission) are concatenated.
+    #[arg(long, num_args = 1.., required_unless_present = "baseline", conflicts_with = "baseline")]
+    pub submission: Vec<PathBuf>,
     /// Evaluate a physics baseline instead: cv (constant velocity) or ctr (constant turn rate).
     #[arg(long, value_parser = ["cv", "ctr"])]
     pub baseline: Option<String>,
