@@ -7,8 +7,9 @@
 //!
 //! A known artifact of the protocol, kept as coded: for a (nearly) stopped plan, `dx` is clamped to
 //! 1e-3 m while `dy` keeps its jitter, so the plan heading can swing up to +-pi/2 and the ego's
-//! circles reach into the next lane (3.5 m away). Replaying the logged SDC future of stopped
-//! synthetic scenes as the plan "collides" this way in about 1 of 6 instances.
+//! circles reach into the next lane (3.5 m away). Replaying the logged SDC future as the plan on 20
+//! synthetic scenes gave 24 "collisions" in 140 instances, 17 of them with the other car's centre
+//! more than 3 m away, i.e. mostly this artifact.
 //!
 //! Everything is in the ego frame at the current step (the protocol's plan heading,
 //! `atan2(dy, max(dx, 1e-3))`, depends on it). Validity is explicit here; the reference encodes it as
