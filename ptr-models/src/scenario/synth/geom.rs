@@ -263,6 +263,26 @@ pub fn smooth_connect(a: V2, ta: V2, b: V2, tb: V2) -> Vec<V2> {
     bezier(a, a + ta * k, b - tb * k, b, 48)
 }
 
+/// The polyline with each interior corner replaced by a smooth arc starting up to `r` before it.
+pub fn rounded(pts: &[V2], r: f64) -> Vec<V2> {
+    if pts.len() < 3 {
+        return pts.to_vec();
+    }
+    let mut out = vec![pts[0]];
+    for i in 1..pts.len() - 1 {
+        let (a, p, b) = (pts[i - 1], pts[i], pts[i + 1]);
+        let (din, dout) = ((p - a).normalized(), (b - p).normalized());
+        let rr = r.min(0.45 * (p - a).norm()).min(0.45 * (b - p).norm());
+        if din.dot(dout) > 0.999 || rr < 1e-3 {
+            out.push(p);
+            continue;
+        }
+        out.extend(smooth_connect(p - din * rr, din, p + dout * rr, dout));
+    }
+    out.push(pts[pts.len() - 1]);
+    out
+}
+
 /// Point in polygon (even-odd rule).
 pub fn in_polygon(p: V2, poly: &[V2]) -> bool {
     let mut inside = false;

@@ -3,7 +3,7 @@
 //! crosswalk at unsignalised intersections). Walking speeds 0.9-1.7 m/s, gentle accelerations,
 //! a small lateral sway.
 
-use super::geom::{Path, V2};
+use super::geom::{rounded, Path, V2};
 use super::road::{Network, SIDEWALK_OFFSET};
 use crate::scenario::rng::Rng;
 
@@ -80,7 +80,7 @@ impl Pedestrian {
             let across = node.pos + arm.dir * (node.setback - 2.5)
                 - arm.dir.perp() * (sw.side * (other_w + SIDEWALK_OFFSET));
             let beyond = across + arm.dir * 30.0;
-            p.path = Path::new(vec![start, corner, across, beyond]);
+            p.path = Path::new(rounded(&[start, corner, across, beyond], 2.0));
             let curb = d0 + SIDEWALK_OFFSET - 0.7;
             let cross_end = d0 + (across - corner).norm() - (SIDEWALK_OFFSET - 0.7);
             p.crossing = Some((curb, arm.crosswalk.unwrap(), cross_end));
@@ -112,7 +112,7 @@ impl Pedestrian {
             self.update_pose(t);
             return;
         }
-        let mut target = self.v_des;
+        let target = self.v_des;
         let stop_at = match self.crossing {
             Some((curb, _, _)) if !self.crossing_allowed && self.s <= curb => {
                 if allowed {
@@ -125,27 +125,24 @@ impl Pedestrian {
             _ => None,
         }
         .or(Some(self.path.length() - 0.5));
-        if let Some(stop) = stop_at {
-            let d = stop - self.s;
-            if d < self.v * self.v / (2.0 * PED_ACCEL) + 0.05 {
-                target = 0.0;
-            }
-            if d <= 0.0 {
-                self.v = (self.v - PED_ACCEL * dt).max(0.0);
-                self.update_pose(t);
-                return;
-            }
+        let stop = stop_at.unwrap_or(f64::INFINITY);
+        let d = stop - self.s;
+        // Brake at the deceleration that stops exactly at the curb (or the end of the path).
+        let mut a = ((target - self.v) / dt).clamp(-PED_ACCEL, PED_ACCEL);
+        if d < self.v * self.v / (2.0 * 0.6) + 0.1 {
+            a = -(self.v * self.v / (2.0 * d.max(0.01))).min(PED_ACCEL);
         }
-        let a = ((target - self.v) / dt).clamp(-PED_ACCEL, PED_ACCEL);
-        self.v = (self.v + a * dt).max(0.0);
-        self.s += self.v * dt;
+        let v_new = (self.v + a * dt).max(0.0);
+        let s_new = (self.s + v_new * dt).min(stop.max(self.s));
+        self.v = (s_new - self.s) / dt;
+        self.s = s_new;
         self.update_pose(t);
     }
 
     fn update_pose(&mut self, t: f64) {
         let tan = self.path.tangent_at(self.s);
-        // Sway of 3 cm at 1 Hz, scaled by walking speed so standing people stay still.
-        let sway = 0.03
+        // Sway of 1.5 cm at 1 Hz, scaled by walking speed so standing people stay still.
+        let sway = 0.015
             * (self.v / self.v_des.max(0.1))
             * (std::f64::consts::TAU * t + self.sway_phase).sin();
         self.pos = self.path.point_at(self.s) + tan.perp() * sway;

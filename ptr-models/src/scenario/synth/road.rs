@@ -220,7 +220,7 @@ impl Network {
             2 => (1, 2),
             _ => (2, 2),
         };
-        let (sx, sy) = (rng.range(80.0, 120.0), rng.range(80.0, 120.0));
+        let (sx, sy) = (rng.range(70.0, 100.0), rng.range(70.0, 100.0));
         let rows: Vec<Street> = (0..ny)
             .map(|_| street(rng, cfg.max_lanes_per_direction))
             .collect();
@@ -283,7 +283,7 @@ impl Network {
                         2 if i > 0 => None, // added from the other side
                         3 if j > 0 => None,
                         _ => {
-                            let len = rng.range(80.0, 130.0);
+                            let len = rng.range(60.0, 100.0);
                             let b = nodes.len();
                             nodes.push(Node {
                                 pos: nodes[n].pos + dirs[k] * len,

@@ -100,6 +100,8 @@ impl<'a> World<'a> {
         for &l in &order {
             let len = net.lanes[l].path.length();
             let mut s = len - rng.range(2.0, mean_gap);
+            // (bumper gap, speed) of the vehicle placed just downstream on this lane.
+            let mut ahead: Option<(f64, f64)> = None;
             // Fill from the downstream end so that queues form at stop lines.
             while s > 3.0 && self.drivers.len() < self.cfg.max_vehicles {
                 let mut d = Driver::new(ObjectType::Vehicle, l, s, rng, net);
@@ -108,11 +110,19 @@ impl<'a> World<'a> {
                 if let LaneKind::Road { end: Some(_), .. } = net.lanes[l].kind {
                     v = v.min((2.0 * 1.5 * (len - s - 6.0).max(0.0)).sqrt());
                 }
+                // No closer than the IDM equilibrium headway behind the vehicle ahead.
+                if let Some((gap, va)) = ahead {
+                    v = v
+                        .min(va + 1.0)
+                        .min(((gap - d.p.s0) / d.p.t_headway).max(0.0));
+                }
                 d.v = v;
                 d.last_pos = d.pos - V2::from_angle(d.heading) * (v * DT);
-                let gap = d.length + rng.range(4.0, 2.0 * mean_gap);
+                let gap = rng.range(4.0, 2.0 * mean_gap);
+                let step = d.length + gap;
+                ahead = Some((gap, v));
                 self.drivers.push(d);
-                s -= gap;
+                s -= step;
             }
         }
         // Cyclists on outermost lanes.
@@ -178,6 +188,10 @@ impl<'a> World<'a> {
         for (i, d) in self.drivers.iter().enumerate() {
             if d.alive {
                 self.occupancy[d.route[0]].push((d.s, i));
+                // Until well across, a lane-changing vehicle still blocks the lane it leaves.
+                if let (Some(o), true) = (d.lc_origin, d.lc_progress < 0.7) {
+                    self.occupancy[o].push((d.s, i));
+                }
             }
         }
         for o in &mut self.occupancy {
@@ -190,6 +204,10 @@ impl<'a> World<'a> {
         let d = &self.drivers[i];
         let mut offset = 0.0;
         for (k, &lane) in d.route.iter().enumerate() {
+            // A planned connector from a neighbouring lane (lane change pending) is not ahead of us.
+            if k > 0 && !self.net.lanes[lane].entries.contains(&d.route[k - 1]) {
+                break;
+            }
             for &(s, j) in &self.occupancy[lane] {
                 if j == i || (k == 0 && s <= d.s) {
                     continue;
@@ -285,7 +303,7 @@ impl<'a> World<'a> {
                     };
                     if must_yield && o.v > 1.0 {
                         let d_end = net.lanes[on].path.length() - o.s;
-                        if d_end / o.v < 4.5 {
+                        if d_end < 35.0 && d_end / o.v < 3.0 {
                             return false;
                         }
                     }
@@ -307,7 +325,8 @@ impl<'a> World<'a> {
         let net = self.net;
         let lane = self.drivers[i].route[0];
         let v0 = self.drivers[i].v0(net, lane);
-        let mut leader = self.leader(i);
+        let leader = self.leader(i);
+        let mut stop_gap: Option<f64> = None;
         let d = &self.drivers[i];
         let remaining = net.lanes[lane].path.length() - d.s;
         // Traffic rules at the end of a road lane that enters an intersection.
@@ -325,15 +344,17 @@ impl<'a> World<'a> {
                 d.committed = true;
             }
             if !d.committed && front_gap > -1.0 {
-                let stop = (front_gap.max(0.05), 0.0);
-                leader = Some(match leader {
-                    Some(l) if l.0 < stop.0 => l,
-                    _ => stop,
-                });
+                stop_gap = Some(front_gap.max(0.05));
             }
         }
         let d = &self.drivers[i];
         let mut a = d.idm(v0, leader);
+        if let Some(g) = stop_gap {
+            // A stop line: IDM towards a standing obstacle, but never harsher than the constant
+            // deceleration that stops 0.5 m before it (plain IDM over-brakes far from the line).
+            let kinematic = -d.v * d.v / (2.0 * (g - 0.5).max(0.1));
+            a = a.min(d.idm(v0, Some((g, 0.0))).max(kinematic));
+        }
         // Slow down ahead of a sharper lane in the route.
         let mut dist = remaining;
         for &l in d.route.iter().skip(1).take(2) {
@@ -362,7 +383,7 @@ impl<'a> World<'a> {
             return;
         };
         let remaining = net.lanes[lane].path.length() - d.s;
-        let needed = (d.v * 4.0).clamp(25.0, 60.0) + 5.0;
+        let needed = (d.v * 4.0).clamp(25.0, 60.0) + 10.0;
         // Mandatory: the planned connector starts at another lane of this road.
         let next = d.route.get(1).copied();
         let want = match next {
@@ -413,7 +434,7 @@ impl<'a> World<'a> {
             }
             return;
         };
-        if remaining < needed.min(if mandatory { 30.0 } else { needed }) {
+        if remaining < needed {
             if mandatory && remaining < 15.0 {
                 let d = &mut self.drivers[i];
                 d.route.truncate(1);
@@ -422,7 +443,7 @@ impl<'a> World<'a> {
             return;
         }
         let (ahead, behind, vb) = self.gaps_on(target, d.s, d.length, i);
-        if ahead < 4.0 + 0.4 * d.v || behind < 4.0 + 0.9 * vb {
+        if ahead < 6.0 + 0.6 * d.v || behind < 6.0 + 1.0 * vb {
             return;
         }
         let old_route = self.drivers[i].route.clone();
@@ -514,6 +535,7 @@ impl<'a> World<'a> {
                     break;
                 }
                 d.route.remove(0);
+                d.lc_origin = None;
                 if let LaneKind::Road { .. } = net.lanes[d.route[0]].kind {
                     d.committed = false;
                     d.stopped_at_sign = false;

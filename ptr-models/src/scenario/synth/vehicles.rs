@@ -40,6 +40,8 @@ pub struct Driver {
     /// Constant lateral offset (cyclists keep right).
     pub lat_bias: f64,
     pub lc_cooldown: f64,
+    /// The lane being left during a lane change.
+    pub lc_origin: Option<usize>,
     /// Committed to cross the intersection ahead.
     pub committed: bool,
     pub stopped_at_sign: bool,
@@ -123,6 +125,7 @@ impl Driver {
             lc_length: 1.0,
             lat_bias,
             lc_cooldown: rng.range(0.0, 4.0),
+            lc_origin: None,
             committed: false,
             stopped_at_sign: false,
             stop_wait: 0.0,
@@ -160,7 +163,7 @@ impl Driver {
     }
 
     /// Appends lanes until the route reaches about 250 m ahead or the scene boundary, choosing turns at
-    /// intersections (vehicles: left 20 %, straight 60 %, right 20 %; cyclists mostly straight, never
+    /// intersections (vehicles: left 25 %, straight 50 %, right 25 %; cyclists mostly straight, never
     /// left when straight or right exist). A chosen connector may start at a neighbouring lane of the
     /// same road, in which case the driver needs a lane change first.
     pub fn extend_route(&mut self, net: &Network, rng: &mut Rng) {
@@ -252,6 +255,7 @@ impl Driver {
     /// Begins a lane change onto neighbour `target` (which shares this lane's arc length).
     pub fn start_lane_change(&mut self, net: &Network, target: usize, to_left: bool) {
         let w = net.lanes[self.route[0]].width;
+        self.lc_origin = Some(self.route[0]);
         self.route = vec![target];
         self.lat = if to_left { -w } else { w } + self.lat;
         self.lc_from = self.lat;
@@ -268,6 +272,7 @@ impl Driver {
             self.lat = self.lc_from * (1.0 - smoothstep(self.lc_progress));
         } else {
             self.lat = 0.0;
+            self.lc_origin = None;
         }
     }
 }
