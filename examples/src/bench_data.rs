@@ -69,3 +69,43 @@ pub fn bench_womd_decode() -> Vec<(String, f64)> {
         ("womd_record_bytes".to_string(), rec.len() as f64),
     ]
 }
+
+/// `synth_ms_per_scenario`: median over 5 runs of generating 16 default scenarios on the rayon pool,
+/// divided by 16; `synth_encode_ms_per_scenario`: median protobuf+TFRecord encoding time.
+pub fn bench_synth() -> Vec<(String, f64)> {
+    use ptr_models::scenario::synth::{generate_dataset, SynthConfig};
+    let cfg = SynthConfig::default();
+    let mut gen = Vec::new();
+    let mut enc = Vec::new();
+    for run in 0..5 {
+        let t = Instant::now();
+        let set = generate_dataset(&cfg, 16, run);
+        gen.push(t.elapsed().as_secs_f64() * 1e3 / 16.0);
+        for s in &set {
+            let t = Instant::now();
+            let mut w = ptr_models::scenario::tfrecord::TfRecordWriter::new(Vec::new());
+            let r = w.write_record(&ptr_models::scenario::proto::encode_scenario(s));
+            enc.push(t.elapsed().as_secs_f64() * 1e3);
+            std::hint::black_box((r.is_ok(), w.into_inner().len()));
+        }
+    }
+    vec![
+        ("synth_ms_per_scenario".to_string(), median(gen)),
+        ("synth_encode_ms_per_scenario".to_string(), median(enc)),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    /// Prints the section (run with `--release --ignored --nocapture`); asserts only that keys exist.
+    #[test]
+    #[ignore]
+    fn print_bench_data() {
+        let mut all = super::bench_womd_decode();
+        all.extend(super::bench_synth());
+        for (k, v) in &all {
+            println!("{k}: {v:.4}");
+        }
+        assert!(all.iter().any(|(k, _)| k == "synth_ms_per_scenario"));
+    }
+}

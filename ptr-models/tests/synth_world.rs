@@ -340,3 +340,33 @@ fn inside(poly: &[MapPoint], x: f64, y: f64) -> bool {
     }
     c
 }
+
+#[test]
+fn vehicles_do_not_overlap() {
+    // Centres of two vehicles/cyclists closer than 90 % of their mean width means overlapping boxes
+    // whatever their orientation. Allow at most 1 in 100k pairs (the traffic rules are heuristics).
+    let (mut pairs, mut bad) = (0usize, 0usize);
+    for s in set(32, 44) {
+        for k in 0..NUM_STEPS {
+            let v: Vec<&ObjectState> = s
+                .tracks
+                .iter()
+                .filter(|t| t.object_type != ObjectType::Pedestrian)
+                .filter_map(|t| t.valid_state(k))
+                .collect();
+            for i in 0..v.len() {
+                for j in i + 1..v.len() {
+                    pairs += 1;
+                    let d = (v[i].center_x - v[j].center_x).hypot(v[i].center_y - v[j].center_y);
+                    if d < 0.45 * (v[i].width + v[j].width) as f64 {
+                        bad += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        pairs > 100_000 && (bad as f64) < 1e-5 * pairs as f64,
+        "{bad} overlapping of {pairs} pairs"
+    );
+}

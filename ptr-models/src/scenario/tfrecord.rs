@@ -23,7 +23,7 @@ const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
 /// TFRecord's masked CRC32C of `data`.
 pub fn masked_crc32c(data: &[u8]) -> u32 {
     let c = crc32c::crc32c(data);
-    ((c >> 15) | (c << 17)).wrapping_add(MASK_DELTA)
+    c.rotate_right(15).wrapping_add(MASK_DELTA)
 }
 
 /// Opens a TFRecord file for streaming, transparently decompressing gzip (detected by magic bytes).

@@ -58,7 +58,7 @@ impl Pedestrian {
             sway_phase: rng.range(0.0, std::f64::consts::TAU),
             pos: V2::default(),
             last_pos: V2::default(),
-            heading: rng.range(-3.14, 3.14),
+            heading: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
             track: None,
         };
         let arm = &net.nodes[sw.node].arms[sw.arm];

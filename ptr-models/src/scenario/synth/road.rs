@@ -426,7 +426,7 @@ impl Network {
                     path = Path::new(path.pts);
                 }
                 let end = (to_node < n_inter)
-                    .then(|| (to_node, if dir_sign > 0.0 { arm_b } else { arm_a }));
+                    .then_some((to_node, if dir_sign > 0.0 { arm_b } else { arm_a }));
                 let id = self.lanes.len();
                 self.lanes.push(Lane {
                     path,
@@ -709,8 +709,10 @@ impl Network {
                 if ni != nj || self.lanes[i].entries == self.lanes[j].entries {
                     continue;
                 }
+                let (pi, pj) = (&self.lanes[i].path, &self.lanes[j].path);
                 if self.lanes[i].exits == self.lanes[j].exits
-                    || self.lanes[i].path.crosses(&self.lanes[j].path)
+                    || pi.crosses(pj)
+                    || min_distance(pi, pj) < 2.6
                 {
                     conflicts[i].push(j);
                     conflicts[j].push(i);
@@ -745,6 +747,18 @@ impl Network {
     pub fn stops_at_end(&self, lane: usize) -> bool {
         matches!(self.lanes[lane].kind, LaneKind::Road { end: Some((n, k)), .. } if self.nodes[n].arms[k].stops)
     }
+}
+
+/// Smallest distance between the points of two polylines (about 0.5 m apart): paths closer than a
+/// vehicle width conflict even where they do not cross.
+fn min_distance(a: &Path, b: &Path) -> f64 {
+    let mut best = f64::INFINITY;
+    for p in &a.pts {
+        for q in &b.pts {
+            best = best.min((*p - *q).norm());
+        }
+    }
+    best
 }
 
 #[cfg(test)]

@@ -158,6 +158,14 @@ impl<'a> World<'a> {
             let (length, width, height) = super::vehicles::vehicle_dims(rng);
             let off = net.lanes[l].width / 2.0 + 0.3 + width / 2.0;
             let pos = path.point_at(s) - path.tangent_at(s).perp() * off;
+            // Keep clear of the other parked cars (bumper to bumper at least 1 m).
+            let clear = self.records.iter().filter(|r| r.parked).all(|r| {
+                let q = r.poses[0].map(|p| p.pos).unwrap_or_default();
+                (q - pos).norm() > (r.length + length) / 2.0 + 1.0
+            });
+            if !clear {
+                continue;
+            }
             let heading = path.heading_at(s) + 0.02 * rng.normal();
             let pose = Pose {
                 pos,
@@ -208,13 +216,53 @@ impl<'a> World<'a> {
             if k > 0 && !self.net.lanes[lane].entries.contains(&d.route[k - 1]) {
                 break;
             }
+            let mut best: Option<(f64, f64)> = None;
             for &(s, j) in &self.occupancy[lane] {
                 if j == i || (k == 0 && s <= d.s) {
                     continue;
                 }
                 let o = &self.drivers[j];
-                let gap = offset + s - d.s - (d.length + o.length) / 2.0;
-                return Some((gap, o.v));
+                best = Some((offset + s - d.s - (d.length + o.length) / 2.0, o.v));
+                break;
+            }
+            // Vehicles about to merge into this lane from another connector, close to its end,
+            // are at a virtual arc length before the lane's start.
+            for &e in &self.net.lanes[lane].entries {
+                if k > 0 && e == d.route[k - 1] {
+                    continue;
+                }
+                let le = self.net.lanes[e].path.length();
+                for &(s, j) in &self.occupancy[e] {
+                    let virt = s - le;
+                    if j != i && virt > -15.0 && (k > 0 || virt > d.s) {
+                        let o = &self.drivers[j];
+                        let gap = offset + virt - d.s - (d.length + o.length) / 2.0;
+                        if best.is_none_or(|b| gap < b.0) {
+                            best = Some((gap, o.v));
+                        }
+                    }
+                }
+            }
+            // Connectors leaving the same lane overlap near their start: a vehicle on a sibling
+            // connector within its first 12 m is ahead of us too.
+            if k > 0 {
+                for &sib in &self.net.lanes[d.route[k - 1]].exits {
+                    if sib == lane {
+                        continue;
+                    }
+                    for &(s, j) in &self.occupancy[sib] {
+                        if j != i && s < 12.0 {
+                            let o = &self.drivers[j];
+                            let gap = offset + s - d.s - (d.length + o.length) / 2.0;
+                            if best.is_none_or(|b| gap < b.0) {
+                                best = Some((gap, o.v));
+                            }
+                        }
+                    }
+                }
+            }
+            if best.is_some() {
+                return best;
             }
             offset += self.net.lanes[lane].path.length();
             if offset - d.s > 120.0 {
@@ -343,7 +391,7 @@ impl<'a> World<'a> {
             if open && front_gap < d.v * d.v / (2.0 * 2.5) + 2.0 {
                 d.committed = true;
             }
-            if !d.committed && front_gap > -1.0 {
+            if !d.committed && remaining > 0.0 {
                 stop_gap = Some(front_gap.max(0.05));
             }
         }
@@ -533,6 +581,16 @@ impl<'a> World<'a> {
                 if d.route.len() == 1 {
                     d.alive = false;
                     break;
+                }
+                if !net.lanes[d.route[0]].exits.contains(&d.route[1]) {
+                    // Reached the end of a lane that does not lead to the planned one (a lane change
+                    // that never happened): take one of this lane's exits instead.
+                    d.route.truncate(1);
+                    d.extend_route(net, rng);
+                    if d.route.len() == 1 {
+                        d.alive = false;
+                        break;
+                    }
                 }
                 d.route.remove(0);
                 d.lc_origin = None;

@@ -257,7 +257,7 @@ impl Driver {
         let w = net.lanes[self.route[0]].width;
         self.lc_origin = Some(self.route[0]);
         self.route = vec![target];
-        self.lat = if to_left { -w } else { w } + self.lat;
+        self.lat += if to_left { -w } else { w };
         self.lc_from = self.lat;
         self.lc_progress = 0.0;
         self.lc_length = (self.v * 4.0).clamp(25.0, 60.0);
