@@ -50,3 +50,49 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn synth_writes_named_shards_that_read_back() {
+        let out = std::env::temp_dir().join(format!("ptr-cli-synth-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        run(Args {
+            out: out.clone(),
+            scenarios: 3,
+            seed: 5,
+            shard_size: 2,
+            density: 1.0,
+            stats: true,
+        })
+        .unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "synth-00000-of-00002.tfrecord",
+                "synth-00001-of-00002.tfrecord"
+            ]
+        );
+        let pattern = format!("{}/synth-*.tfrecord", out.display());
+        assert_eq!(
+            DatasetReader::open(&pattern)
+                .unwrap()
+                .filter(|s| s.is_ok())
+                .count(),
+            3
+        );
+        crate::cli::synth_stats::run(crate::cli::synth_stats::Args {
+            pattern,
+            skip_bad: false,
+        })
+        .unwrap();
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}

@@ -6,6 +6,8 @@
 //! - `reader`: streaming file reader, glob reader with shuffle buffer, skip-bad mode, writer.
 //! - `summary`: the `ptr inspect` summary.
 //! - `rng`: the fixed PRNG used by the shuffle buffer and the synthetic world.
+//! - `synth`: the seeded synthetic world (`synth::generate`, `generate_dataset`, `write_dataset`).
+//! - `error`: `ScenarioError` (file, record, byte offset, field); `fixtures`: locating `shared/data`.
 
 pub mod error;
 pub mod fixtures;

@@ -163,7 +163,7 @@ impl Driver {
     }
 
     /// Appends lanes until the route reaches about 250 m ahead or the scene boundary, choosing turns at
-    /// intersections (vehicles: left 25 %, straight 50 %, right 25 %; cyclists mostly straight, never
+    /// intersections (vehicles: left 30 %, straight 45 %, right 25 %; cyclists mostly straight, never
     /// left when straight or right exist). A chosen connector may start at a neighbouring lane of the
     /// same road, in which case the driver needs a lane change first.
     pub fn extend_route(&mut self, net: &Network, rng: &mut Rng) {
@@ -210,7 +210,7 @@ impl Driver {
         let base = if self.kind == ObjectType::Cyclist {
             [0.03, 0.8, 0.2]
         } else {
-            [0.2, 0.6, 0.2]
+            [0.3, 0.45, 0.25]
         };
         let w: Vec<f64> = (0..3)
             .map(|i| if avail[i].is_some() { base[i] } else { 0.0 })
