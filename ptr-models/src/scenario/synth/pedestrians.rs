@@ -79,7 +79,7 @@ impl Pedestrian {
             let node = &net.nodes[sw.node];
             let across = node.pos + arm.dir * (node.setback - 2.5)
                 - arm.dir.perp() * (sw.side * (other_w + SIDEWALK_OFFSET));
-            let beyond = across + arm.dir * 30.0;
+            let beyond = across + arm.dir * len.min(30.0);
             p.path = Path::new(rounded(&[start, corner, across, beyond], 2.0));
             let curb = d0 + SIDEWALK_OFFSET - 0.7;
             let cross_end = d0 + (across - corner).norm() - (SIDEWALK_OFFSET - 0.7);
@@ -87,12 +87,18 @@ impl Pedestrian {
             p.s = 0.0;
             p.v = v_des * rng.range(0.7, 1.0);
         } else {
-            // Walk along the sidewalk, either way.
+            // Walk along the sidewalk, either way, without leaving it.
             let s0 = rng.range(0.0, len);
-            let dir = if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let a = sw.path.point_at(s0);
-            let t = sw.path.tangent_at(s0) * dir;
-            p.path = Path::new(vec![a, a + t * 40.0]);
+            let mut dir = if rng.chance(0.5) { 1.0 } else { -1.0 };
+            if (if dir > 0.0 { len - s0 } else { s0 }) < 8.0 {
+                dir = -dir;
+            }
+            let end = if dir > 0.0 {
+                (s0 + 40.0).min(len)
+            } else {
+                (s0 - 40.0).max(0.0)
+            };
+            p.path = Path::new(vec![sw.path.point_at(s0), sw.path.point_at(end)]);
             p.v = v_des * rng.range(0.7, 1.0);
         }
         p.update_pose(0.0);
