@@ -24,6 +24,11 @@ fn same_seed_same_scenario_and_bytes() {
     let cfg = SynthConfig::default();
     assert_eq!(generate(&cfg, 7), generate(&cfg, 7));
     assert_ne!(generate(&cfg, 7).scenario_id, generate(&cfg, 8).scenario_id);
+    // The light configuration is valid too, with fewer agents on average.
+    let light: Vec<Scenario> = generate_dataset(&SynthConfig::light(), 8, 1);
+    light.iter().for_each(|s| s.validate().unwrap());
+    let n = |v: &[Scenario]| v.iter().map(|s| s.tracks.len()).sum::<usize>();
+    assert!(n(&light) < n(&generate_dataset(&cfg, 8, 1)));
     let (a, b) = (tmpdir("det-a"), tmpdir("det-b"));
     let pa = write_dataset(&a, &cfg, 5, 3, 2).unwrap();
     let pb = write_dataset(&b, &cfg, 5, 3, 2).unwrap();

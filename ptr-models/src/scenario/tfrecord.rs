@@ -205,14 +205,26 @@ impl<R: Read> TfRecordReader<R> {
         }
         let len = len as usize;
         buf.clear();
-        buf.resize(len, 0);
-        let got = match self.read_full(buf) {
-            Ok(n) => n,
-            Err(source) => {
-                let loc = self.loc(header_start);
-                return self.fail(ScenarioError::Io { loc, source });
+        // Read in chunks of at most 8 MiB, so a corrupt-but-checksummed huge length in a short file
+        // cannot make us allocate its full size up front.
+        let mut got = 0;
+        while got < len {
+            let want = (len - got).min(8 << 20);
+            buf.resize(got + want, 0);
+            match self.read_full(&mut buf[got..]) {
+                Ok(n) => {
+                    got += n;
+                    if n < want {
+                        buf.truncate(got);
+                        break;
+                    }
+                }
+                Err(source) => {
+                    let loc = self.loc(header_start);
+                    return self.fail(ScenarioError::Io { loc, source });
+                }
             }
-        };
+        }
         let loc = self.loc(header_start);
         if got < len {
             let detail = format!("data has {got} of {len} bytes");

@@ -49,6 +49,18 @@ impl Default for SynthConfig {
     }
 }
 
+impl SynthConfig {
+    /// Lighter traffic (about half the agents) for quick tests and small training runs.
+    pub fn light() -> Self {
+        let mut c = Self::default();
+        c.traffic.density = 0.5;
+        c.traffic.max_vehicles = 24;
+        c.traffic.max_pedestrians = 4;
+        c.traffic.max_parked = 2;
+        c
+    }
+}
+
 /// One synthetic scenario, a pure function of `cfg` and `seed`.
 pub fn generate(cfg: &SynthConfig, seed: u64) -> Scenario {
     let mut rng = Rng::new(seed);
