@@ -38,7 +38,7 @@ fn crossings(t: &Track, (px, py, dx, dy): (f64, f64, f64, f64)) -> Vec<usize> {
 
 #[test]
 fn signals_stop_signs_and_sidewalks_are_respected() {
-    let scenarios = generate_dataset(&SynthConfig::default(), 48, 77);
+    let scenarios = generate_dataset(&SynthConfig::default(), 96, 77);
     let (mut red_checked, mut stop_crossings) = (0usize, 0usize);
     for s in &scenarios {
         let lanes = s.lanes_by_id();

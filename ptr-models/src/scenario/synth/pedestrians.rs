@@ -71,11 +71,10 @@ impl Pedestrian {
             let start = sw.path.point_at(d0);
             let corner = sw.path.point_at(0.0);
             let other_w = if sw.side > 0.0 {
-                arm.out_lanes.len()
+                arm.curb_right()
             } else {
-                arm.in_lanes.len()
-            } as f64
-                * arm.lane_width;
+                arm.curb_left()
+            };
             let node = &net.nodes[sw.node];
             let across = node.pos + arm.dir * (node.setback - 2.5)
                 - arm.dir.perp() * (sw.side * (other_w + SIDEWALK_OFFSET));

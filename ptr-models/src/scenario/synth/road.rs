@@ -13,8 +13,8 @@ use crate::scenario::types::{RoadEdgeType, RoadLineType, SignalState};
 
 /// Spacing of map polyline points (WOMD lanes are sampled about every 0.5 m).
 pub const POINT_STEP: f64 = 0.5;
-/// Sidewalk centre line distance outside the road edge (parked cars use the strip in between).
-pub const SIDEWALK_OFFSET: f64 = 3.2;
+/// Sidewalk centre line distance outside the road edge (the curb).
+pub const SIDEWALK_OFFSET: f64 = 2.2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Turn {
@@ -69,6 +69,8 @@ pub struct Arm {
     /// Unit direction away from the node.
     pub dir: V2,
     pub lane_width: f64,
+    /// Width of the parking strip between the outermost lane and the curb, each side (0 or ~2.4 m).
+    pub parking: f64,
     /// Lanes arriving at the node on this arm (index 0 innermost) and leaving it.
     pub in_lanes: Vec<usize>,
     pub out_lanes: Vec<usize>,
@@ -79,6 +81,17 @@ pub struct Arm {
     /// Signal phase group (by axis).
     pub group: usize,
     pub crosswalk: Option<usize>,
+}
+
+impl Arm {
+    /// Distance from the road's centre line to the curb on the arm's left (arriving lanes' side).
+    pub fn curb_left(&self) -> f64 {
+        self.in_lanes.len() as f64 * self.lane_width + self.parking
+    }
+    /// Distance from the road's centre line to the curb on the arm's right (leaving lanes' side).
+    pub fn curb_right(&self) -> f64 {
+        self.out_lanes.len() as f64 * self.lane_width + self.parking
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -113,6 +126,8 @@ pub struct Lane {
     pub kind: LaneKind,
     pub speed_limit_mph: f64,
     pub width: f64,
+    /// Parking strip on the lane's right (outermost road lanes of roads with parking), else 0.
+    pub parking: f64,
     pub entries: Vec<usize>,
     pub exits: Vec<usize>,
     pub left: Option<usize>,
@@ -192,6 +207,7 @@ impl Default for RoadConfig {
 
 struct Street {
     lanes: usize,
+    parking: f64,
     width: f64,
     speed_mph: f64,
 }
@@ -204,10 +220,18 @@ fn street(rng: &mut Rng, max_lanes: usize) -> Street {
         2 => &[30.0, 35.0, 40.0],
         _ => &[35.0, 40.0, 45.0],
     };
+    let width = rng.range(3.3, 3.8);
+    let speed_mph = speeds[rng.below(speeds.len())];
+    let parking = if rng.chance(0.5) {
+        rng.range(2.2, 2.6)
+    } else {
+        0.0
+    };
     Street {
         lanes,
-        width: rng.range(3.3, 3.8),
-        speed_mph: speeds[rng.below(speeds.len())],
+        parking,
+        width,
+        speed_mph,
     }
 }
 
@@ -314,7 +338,7 @@ impl Network {
             for &(a, b, st, is_row) in &roads {
                 if a == n || b == n {
                     let s = street_of(st, is_row);
-                    half = half.max(s.lanes as f64 * s.width);
+                    half = half.max(s.lanes as f64 * s.width + s.parking);
                 }
             }
             node.setback = half + 5.5;
@@ -332,7 +356,16 @@ impl Network {
         };
         for &(a, b, st, is_row) in &roads {
             let s = street_of(st, is_row);
-            net.add_road(a, b, s.lanes, s.lanes, s.width, s.speed_mph, n_inter);
+            net.add_road(
+                a,
+                b,
+                s.lanes,
+                s.lanes,
+                s.width,
+                s.parking,
+                s.speed_mph,
+                n_inter,
+            );
         }
         for n in 0..n_inter {
             net.assign_control(n, rng);
@@ -356,6 +389,7 @@ impl Network {
         nab: usize,
         nba: usize,
         w: f64,
+        parking: f64,
         mph: f64,
         n_inter: usize,
     ) {
@@ -382,13 +416,13 @@ impl Network {
         let edge_r = self.edges.len();
         self.edges.push(Edge {
             edge_type: RoadEdgeType::Boundary,
-            path: seg(-(nab as f64) * w),
+            path: seg(-(nab as f64 * w + parking)),
         });
         let edge_l = self.edges.len();
         // The left edge runs b -> a so that the road lies on each edge's left... keep both a->b: simpler.
         self.edges.push(Edge {
             edge_type: RoadEdgeType::Boundary,
-            path: seg(nba as f64 * w),
+            path: seg(nba as f64 * w + parking),
         });
         let arm_a = self.nodes[a].arms.len();
         let arm_b = self.nodes[b].arms.len();
@@ -396,6 +430,7 @@ impl Network {
         let mk_arm = |dir: V2| Arm {
             dir,
             lane_width: w,
+            parking,
             in_lanes: Vec::new(),
             out_lanes: Vec::new(),
             length,
@@ -438,6 +473,7 @@ impl Network {
                     },
                     speed_limit_mph: mph,
                     width: w,
+                    parking: if i + 1 == n { parking } else { 0.0 },
                     entries: Vec::new(),
                     exits: Vec::new(),
                     left: None,
@@ -559,6 +595,7 @@ impl Network {
                         },
                         speed_limit_mph: self.lanes[from].speed_limit_mph,
                         width: ak.lane_width,
+                        parking: 0.0,
                         entries: vec![from],
                         exits: vec![to],
                         left: None,
@@ -589,10 +626,7 @@ impl Network {
         for k in 0..order.len() {
             let a = &node.arms[order[k]];
             let b = &node.arms[order[(k + 1) % order.len()]];
-            let (wa, wb) = (
-                a.lane_width * a.in_lanes.len() as f64,
-                b.lane_width * b.out_lanes.len() as f64,
-            );
+            let (wa, wb) = (a.curb_left(), b.curb_right());
             let p = node.pos + a.dir * node.setback + a.dir.perp() * wa;
             let q = node.pos + b.dir * node.setback - b.dir.perp() * wb;
             let gap = a
@@ -618,8 +652,8 @@ impl Network {
             let node = &self.nodes[n];
             let a = &node.arms[k];
             let nl = a.dir.perp();
-            let wl = a.in_lanes.len() as f64 * a.lane_width + 0.5;
-            let wr = a.out_lanes.len() as f64 * a.lane_width + 0.5;
+            let wl = a.curb_left() + 0.5;
+            let wr = a.curb_right() + 0.5;
             let (r0, r1) = (node.setback - 4.0, node.setback - 1.0);
             let c = node.pos;
             let polygon = vec![
@@ -654,7 +688,7 @@ impl Network {
             .iter()
             .filter(|a| a.stops && !a.in_lanes.is_empty())
         {
-            let off = a.in_lanes.len() as f64 * a.lane_width + 1.0;
+            let off = a.curb_left() + 0.5;
             let pos = node.pos + a.dir * (node.setback + 0.5) + a.dir.perp() * off;
             self.stop_signs.push(StopSign {
                 pos,
@@ -672,11 +706,10 @@ impl Network {
                 let r1 = node.setback + a.length * 0.5 + 2.0;
                 for side in [1.0, -1.0] {
                     let w = if side > 0.0 {
-                        a.in_lanes.len()
+                        a.curb_left()
                     } else {
-                        a.out_lanes.len()
-                    } as f64
-                        * a.lane_width;
+                        a.curb_right()
+                    };
                     let off = a.dir.perp() * (side * (w + SIDEWALK_OFFSET));
                     let path = Path::new(vec![
                         node.pos + a.dir * r0 + off,

@@ -149,14 +149,23 @@ impl<'a> World<'a> {
                 self.peds.push(p);
             }
         }
-        // Parked cars in the strip between the road edge and the sidewalk.
+        // Parked cars in the parking strips between the outermost lanes and the curb.
+        let strips: Vec<usize> = outer
+            .iter()
+            .copied()
+            .filter(|&l| net.lanes[l].parking > 0.0)
+            .collect();
         for _ in 0..rng.below(self.cfg.max_parked + 1) {
-            let l = outer.get(rng.below(outer.len().max(1))).copied();
+            let l = strips.get(rng.below(strips.len().max(1))).copied();
             let Some(l) = l else { break };
             let path = &net.lanes[l].path;
             let s = rng.range(5.0, (path.length() - 5.0).max(6.0));
             let (length, width, height) = super::vehicles::vehicle_dims(rng);
-            let off = net.lanes[l].width / 2.0 + 0.3 + width / 2.0;
+            if length > 6.5 {
+                continue; // no parked trucks
+            }
+            let width = width.min(net.lanes[l].parking - 0.2);
+            let off = net.lanes[l].width / 2.0 + net.lanes[l].parking / 2.0;
             let pos = path.point_at(s) - path.tangent_at(s).perp() * off;
             // Keep clear of the other parked cars (bumper to bumper at least 1 m).
             let clear = self.records.iter().filter(|r| r.parked).all(|r| {
@@ -175,7 +184,7 @@ impl<'a> World<'a> {
             self.records.push(Record {
                 kind: ObjectType::Vehicle,
                 length,
-                width: width.min(2.1),
+                width,
                 height,
                 parked: true,
                 lane_changes: 0,
