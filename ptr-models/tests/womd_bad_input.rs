@@ -220,6 +220,15 @@ fn wrong_state_count_names_the_track() {
             .contains("tracks[1] (id 2): 90 states, expected 91"),
         "{e}"
     );
+    // A NaN in a valid state names the track and state.
+    let mut nan = small("n");
+    nan.tracks[0].states[5].center_x = f64::NAN;
+    let e = decode(&proto::encode_scenario(&nan)).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("tracks[0] (id 1).states[5]: valid state with a non-finite value"),
+        "{e}"
+    );
     // An undefined enum value names its field.
     let mut p_msg = proto::to_proto(&small("b"));
     p_msg.tracks[0].object_type = 9;
