@@ -419,7 +419,6 @@ impl Network {
             path: seg(-(nab as f64 * w + parking)),
         });
         let edge_l = self.edges.len();
-        // The left edge runs b -> a so that the road lies on each edge's left... keep both a->b: simpler.
         self.edges.push(Edge {
             edge_type: RoadEdgeType::Boundary,
             path: seg(nba as f64 * w + parking),
