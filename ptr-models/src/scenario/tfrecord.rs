@@ -23,7 +23,7 @@ const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
 /// TFRecord's masked CRC32C of `data`.
 pub fn masked_crc32c(data: &[u8]) -> u32 {
     let c = crc32c::crc32c(data);
-    ((c >> 15) | (c << 17)).wrapping_add(MASK_DELTA)
+    c.rotate_right(15).wrapping_add(MASK_DELTA)
 }
 
 /// Opens a TFRecord file for streaming, transparently decompressing gzip (detected by magic bytes).
@@ -205,14 +205,26 @@ impl<R: Read> TfRecordReader<R> {
         }
         let len = len as usize;
         buf.clear();
-        buf.resize(len, 0);
-        let got = match self.read_full(buf) {
-            Ok(n) => n,
-            Err(source) => {
-                let loc = self.loc(header_start);
-                return self.fail(ScenarioError::Io { loc, source });
+        // Read in chunks of at most 8 MiB, so a corrupt-but-checksummed huge length in a short file
+        // cannot make us allocate its full size up front.
+        let mut got = 0;
+        while got < len {
+            let want = (len - got).min(8 << 20);
+            buf.resize(got + want, 0);
+            match self.read_full(&mut buf[got..]) {
+                Ok(n) => {
+                    got += n;
+                    if n < want {
+                        buf.truncate(got);
+                        break;
+                    }
+                }
+                Err(source) => {
+                    let loc = self.loc(header_start);
+                    return self.fail(ScenarioError::Io { loc, source });
+                }
             }
-        };
+        }
         let loc = self.loc(header_start);
         if got < len {
             let detail = format!("data has {got} of {len} bytes");

@@ -100,6 +100,8 @@ impl<'a> World<'a> {
         for &l in &order {
             let len = net.lanes[l].path.length();
             let mut s = len - rng.range(2.0, mean_gap);
+            // (bumper gap, speed) of the vehicle placed just downstream on this lane.
+            let mut ahead: Option<(f64, f64)> = None;
             // Fill from the downstream end so that queues form at stop lines.
             while s > 3.0 && self.drivers.len() < self.cfg.max_vehicles {
                 let mut d = Driver::new(ObjectType::Vehicle, l, s, rng, net);
@@ -108,11 +110,19 @@ impl<'a> World<'a> {
                 if let LaneKind::Road { end: Some(_), .. } = net.lanes[l].kind {
                     v = v.min((2.0 * 1.5 * (len - s - 6.0).max(0.0)).sqrt());
                 }
+                // No closer than the IDM equilibrium headway behind the vehicle ahead.
+                if let Some((gap, va)) = ahead {
+                    v = v
+                        .min(va + 1.0)
+                        .min(((gap - d.p.s0) / d.p.t_headway).max(0.0));
+                }
                 d.v = v;
                 d.last_pos = d.pos - V2::from_angle(d.heading) * (v * DT);
-                let gap = d.length + rng.range(4.0, 2.0 * mean_gap);
+                let gap = rng.range(4.0, 2.0 * mean_gap);
+                let step = d.length + gap;
+                ahead = Some((gap, v));
                 self.drivers.push(d);
-                s -= gap;
+                s -= step;
             }
         }
         // Cyclists on outermost lanes.
@@ -139,15 +149,32 @@ impl<'a> World<'a> {
                 self.peds.push(p);
             }
         }
-        // Parked cars in the strip between the road edge and the sidewalk.
+        // Parked cars in the parking strips between the outermost lanes and the curb.
+        let strips: Vec<usize> = outer
+            .iter()
+            .copied()
+            .filter(|&l| net.lanes[l].parking > 0.0)
+            .collect();
         for _ in 0..rng.below(self.cfg.max_parked + 1) {
-            let l = outer.get(rng.below(outer.len().max(1))).copied();
+            let l = strips.get(rng.below(strips.len().max(1))).copied();
             let Some(l) = l else { break };
             let path = &net.lanes[l].path;
             let s = rng.range(5.0, (path.length() - 5.0).max(6.0));
             let (length, width, height) = super::vehicles::vehicle_dims(rng);
-            let off = net.lanes[l].width / 2.0 + 0.3 + width / 2.0;
+            if length > 6.5 {
+                continue; // no parked trucks
+            }
+            let width = width.min(net.lanes[l].parking - 0.2);
+            let off = net.lanes[l].width / 2.0 + net.lanes[l].parking / 2.0;
             let pos = path.point_at(s) - path.tangent_at(s).perp() * off;
+            // Keep clear of the other parked cars (bumper to bumper at least 1 m).
+            let clear = self.records.iter().filter(|r| r.parked).all(|r| {
+                let q = r.poses[0].map(|p| p.pos).unwrap_or_default();
+                (q - pos).norm() > (r.length + length) / 2.0 + 1.0
+            });
+            if !clear {
+                continue;
+            }
             let heading = path.heading_at(s) + 0.02 * rng.normal();
             let pose = Pose {
                 pos,
@@ -157,7 +184,7 @@ impl<'a> World<'a> {
             self.records.push(Record {
                 kind: ObjectType::Vehicle,
                 length,
-                width: width.min(2.1),
+                width,
                 height,
                 parked: true,
                 lane_changes: 0,
@@ -178,6 +205,10 @@ impl<'a> World<'a> {
         for (i, d) in self.drivers.iter().enumerate() {
             if d.alive {
                 self.occupancy[d.route[0]].push((d.s, i));
+                // Until well across, a lane-changing vehicle still blocks the lane it leaves.
+                if let (Some(o), true) = (d.lc_origin, d.lc_progress < 0.7) {
+                    self.occupancy[o].push((d.s, i));
+                }
             }
         }
         for o in &mut self.occupancy {
@@ -190,13 +221,57 @@ impl<'a> World<'a> {
         let d = &self.drivers[i];
         let mut offset = 0.0;
         for (k, &lane) in d.route.iter().enumerate() {
+            // A planned connector from a neighbouring lane (lane change pending) is not ahead of us.
+            if k > 0 && !self.net.lanes[lane].entries.contains(&d.route[k - 1]) {
+                break;
+            }
+            let mut best: Option<(f64, f64)> = None;
             for &(s, j) in &self.occupancy[lane] {
                 if j == i || (k == 0 && s <= d.s) {
                     continue;
                 }
                 let o = &self.drivers[j];
-                let gap = offset + s - d.s - (d.length + o.length) / 2.0;
-                return Some((gap, o.v));
+                best = Some((offset + s - d.s - (d.length + o.length) / 2.0, o.v));
+                break;
+            }
+            // Vehicles about to merge into this lane from another connector, close to its end,
+            // are at a virtual arc length before the lane's start.
+            for &e in &self.net.lanes[lane].entries {
+                if k > 0 && e == d.route[k - 1] {
+                    continue;
+                }
+                let le = self.net.lanes[e].path.length();
+                for &(s, j) in &self.occupancy[e] {
+                    let virt = s - le;
+                    if j != i && virt > -15.0 && (k > 0 || virt > d.s) {
+                        let o = &self.drivers[j];
+                        let gap = offset + virt - d.s - (d.length + o.length) / 2.0;
+                        if best.is_none_or(|b| gap < b.0) {
+                            best = Some((gap, o.v));
+                        }
+                    }
+                }
+            }
+            // Connectors leaving the same lane overlap near their start: a vehicle on a sibling
+            // connector within its first 12 m is ahead of us too.
+            if k > 0 {
+                for &sib in &self.net.lanes[d.route[k - 1]].exits {
+                    if sib == lane {
+                        continue;
+                    }
+                    for &(s, j) in &self.occupancy[sib] {
+                        if j != i && s < 12.0 {
+                            let o = &self.drivers[j];
+                            let gap = offset + s - d.s - (d.length + o.length) / 2.0;
+                            if best.is_none_or(|b| gap < b.0) {
+                                best = Some((gap, o.v));
+                            }
+                        }
+                    }
+                }
+            }
+            if best.is_some() {
+                return best;
             }
             offset += self.net.lanes[lane].path.length();
             if offset - d.s > 120.0 {
@@ -285,7 +360,7 @@ impl<'a> World<'a> {
                     };
                     if must_yield && o.v > 1.0 {
                         let d_end = net.lanes[on].path.length() - o.s;
-                        if d_end / o.v < 4.5 {
+                        if d_end < 35.0 && d_end / o.v < 3.0 {
                             return false;
                         }
                     }
@@ -307,7 +382,8 @@ impl<'a> World<'a> {
         let net = self.net;
         let lane = self.drivers[i].route[0];
         let v0 = self.drivers[i].v0(net, lane);
-        let mut leader = self.leader(i);
+        let leader = self.leader(i);
+        let mut stop_gap: Option<f64> = None;
         let d = &self.drivers[i];
         let remaining = net.lanes[lane].path.length() - d.s;
         // Traffic rules at the end of a road lane that enters an intersection.
@@ -324,16 +400,18 @@ impl<'a> World<'a> {
             if open && front_gap < d.v * d.v / (2.0 * 2.5) + 2.0 {
                 d.committed = true;
             }
-            if !d.committed && front_gap > -1.0 {
-                let stop = (front_gap.max(0.05), 0.0);
-                leader = Some(match leader {
-                    Some(l) if l.0 < stop.0 => l,
-                    _ => stop,
-                });
+            if !d.committed && remaining > 0.0 {
+                stop_gap = Some(front_gap.max(0.05));
             }
         }
         let d = &self.drivers[i];
         let mut a = d.idm(v0, leader);
+        if let Some(g) = stop_gap {
+            // A stop line: IDM towards a standing obstacle, but never harsher than the constant
+            // deceleration that stops 0.5 m before it (plain IDM over-brakes far from the line).
+            let kinematic = -d.v * d.v / (2.0 * (g - 0.5).max(0.1));
+            a = a.min(d.idm(v0, Some((g, 0.0))).max(kinematic));
+        }
         // Slow down ahead of a sharper lane in the route.
         let mut dist = remaining;
         for &l in d.route.iter().skip(1).take(2) {
@@ -362,7 +440,7 @@ impl<'a> World<'a> {
             return;
         };
         let remaining = net.lanes[lane].path.length() - d.s;
-        let needed = (d.v * 4.0).clamp(25.0, 60.0) + 5.0;
+        let needed = (d.v * 4.0).clamp(25.0, 60.0) + 10.0;
         // Mandatory: the planned connector starts at another lane of this road.
         let next = d.route.get(1).copied();
         let want = match next {
@@ -413,7 +491,7 @@ impl<'a> World<'a> {
             }
             return;
         };
-        if remaining < needed.min(if mandatory { 30.0 } else { needed }) {
+        if remaining < needed {
             if mandatory && remaining < 15.0 {
                 let d = &mut self.drivers[i];
                 d.route.truncate(1);
@@ -422,7 +500,7 @@ impl<'a> World<'a> {
             return;
         }
         let (ahead, behind, vb) = self.gaps_on(target, d.s, d.length, i);
-        if ahead < 4.0 + 0.4 * d.v || behind < 4.0 + 0.9 * vb {
+        if ahead < 6.0 + 0.6 * d.v || behind < 6.0 + 1.0 * vb {
             return;
         }
         let old_route = self.drivers[i].route.clone();
@@ -513,7 +591,18 @@ impl<'a> World<'a> {
                     d.alive = false;
                     break;
                 }
+                if !net.lanes[d.route[0]].exits.contains(&d.route[1]) {
+                    // Reached the end of a lane that does not lead to the planned one (a lane change
+                    // that never happened): take one of this lane's exits instead.
+                    d.route.truncate(1);
+                    d.extend_route(net, rng);
+                    if d.route.len() == 1 {
+                        d.alive = false;
+                        break;
+                    }
+                }
                 d.route.remove(0);
+                d.lc_origin = None;
                 if let LaneKind::Road { .. } = net.lanes[d.route[0]].kind {
                     d.committed = false;
                     d.stopped_at_sign = false;
