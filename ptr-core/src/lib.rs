@@ -1,1 +1,20 @@
-//! ptr-core: the framework (backend trait, tensors, autodiff, modules, optimisers, records). No domain code.
+//! ptr-core: the framework (backend trait, tensors, autodiff, modules, optimisers, records). No
+//! domain code. See `API.md` beside this crate for a tour.
+
+pub mod autodiff;
+pub mod backend;
+pub mod composite;
+pub mod element;
+pub mod ops;
+pub mod shape;
+pub mod tensor;
+pub mod testing;
+
+/// The names most code needs: `use ptr_core::prelude::*`.
+pub mod prelude {
+    pub use crate::autodiff::{no_grad, Autodiff, AutodiffBackend, Gradients, NodeId};
+    pub use crate::backend::{AttnMask, Backend};
+    pub use crate::element::FloatElement;
+    pub use crate::ops::{BinaryOp, BoolBinaryOp, CmpOp, IntBinaryOp, ScalarOp, UnaryOp};
+    pub use crate::tensor::{attention, knn, layer_norm, BoolTensor, IntTensor, Mask, Tensor};
+}

@@ -1,0 +1,1 @@
+//! Test support shared by backends: the conformance suite macro and the gradcheck helpers.
