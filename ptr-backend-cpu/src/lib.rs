@@ -1,1 +1,22 @@
-//! CPU backend: row-major tensors, faer matmul, rayon parallelism.
+//! CPU backend: contiguous row-major tensors in `Arc` buffers (copy-on-write), faer matmul, rayon
+//! parallelism for large elementwise ops and reductions, fused softmax and layer norm
+//! (DESIGN.md section 4).
+
+mod backend;
+mod element;
+mod elementwise;
+mod fused;
+mod index;
+mod layout;
+mod matmul;
+mod reduce;
+mod sort;
+mod strided;
+mod tensor;
+
+pub use backend::{CpuBackend, CpuDevice};
+pub use element::CpuFloat;
+pub use tensor::CpuTensor;
+
+/// `Autodiff<CpuBackend<E>>`: the CPU backend with gradients.
+pub type CpuAutodiff<E = f32> = ptr_core::autodiff::Autodiff<CpuBackend<E>>;

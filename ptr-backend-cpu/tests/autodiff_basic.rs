@@ -1,0 +1,88 @@
+//! Autodiff behaviour on the CPU backend: gradients of simple expressions against hand-derived
+//! values, graph freeing, detach and no_grad.
+
+use ptr_backend_cpu::{CpuAutodiff, CpuBackend, CpuDevice};
+use ptr_core::prelude::*;
+
+type A = CpuAutodiff<f64>;
+
+fn close(a: &[f64], b: &[f64], tol: f64) {
+    assert_eq!(a.len(), b.len(), "lengths differ: {a:?} vs {b:?}");
+    for (x, y) in a.iter().zip(b) {
+        assert!((x - y).abs() <= tol * (1.0 + y.abs()), "{a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn grad_of_product_and_broadcast() {
+    let d = CpuDevice;
+    let x = Tensor::<A, 2>::from_vec(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], [2, 3], &d).require_grad();
+    let w = Tensor::<A, 2>::from_vec(vec![0.5, -1.0, 2.0], [1, 3], &d).require_grad();
+    // L = sum(x * w + x^2)
+    let y = &x * &w + x.square();
+    let grads = y.sum().backward();
+    let gx = x.grad(&grads).unwrap().to_vec();
+    let gw = w.grad(&grads).unwrap().to_vec();
+    close(&gx, &[2.5, 3.0, 8.0, 8.5, 9.0, 14.0], 1e-12);
+    close(&gw, &[5.0, 7.0, 9.0], 1e-12);
+}
+
+#[test]
+fn matmul_grads() {
+    let d = CpuDevice;
+    let a = Tensor::<A, 2>::from_vec(vec![1.0, 2.0, 3.0, 4.0], [2, 2], &d).require_grad();
+    let b = Tensor::<A, 2>::from_vec(vec![5.0, 6.0, 7.0, 8.0], [2, 2], &d).require_grad();
+    let g = a.matmul(&b).sum().backward();
+    // dL/da = ones @ b^T; dL/db = a^T @ ones.
+    close(
+        &a.grad(&g).unwrap().to_vec(),
+        &[11.0, 15.0, 11.0, 15.0],
+        1e-12,
+    );
+    close(&b.grad(&g).unwrap().to_vec(), &[4.0, 4.0, 6.0, 6.0], 1e-12);
+}
+
+#[test]
+fn forward_without_backward_frees_graph() {
+    let d = CpuDevice;
+    let x = Tensor::<A, 2>::from_vec(vec![1.0; 6], [2, 3], &d).require_grad();
+    let h = x.exp().mul_scalar(2.0);
+    let weak = h.primitive().node_weak().expect("tracked");
+    let y = h.softmax(1).sum();
+    assert!(weak.upgrade().is_some());
+    drop(h);
+    assert!(weak.upgrade().is_some(), "y's graph still holds h's node");
+    drop(y);
+    assert!(
+        weak.upgrade().is_none(),
+        "dropping the outputs must free the graph"
+    );
+}
+
+#[test]
+fn backward_frees_saved_state_and_detach_no_grad_work() {
+    let d = CpuDevice;
+    let x = Tensor::<A, 1>::from_vec(vec![1.0, 2.0], [2], &d).require_grad();
+    let y = x.exp().sum();
+    let g = y.backward();
+    close(
+        &x.grad(&g).unwrap().to_vec(),
+        &[1f64.exp(), 2f64.exp()],
+        1e-12,
+    );
+    let z = x.detach().exp();
+    assert!(!z.is_tracked());
+    let w = no_grad(|| x.exp());
+    assert!(!w.is_tracked());
+    assert!(x.exp().is_tracked());
+}
+
+#[test]
+fn inner_backend_has_no_graph() {
+    let d = CpuDevice;
+    let x = Tensor::<CpuBackend<f32>, 2>::from_vec(vec![1.0f32, 2.0, 3.0, 4.0], [2, 2], &d);
+    let y = x.matmul(&x).softmax(1);
+    assert_eq!(y.dims(), [2, 2]);
+    let v = y.to_vec();
+    assert!((v[0] + v[1] - 1.0).abs() < 1e-6);
+}
