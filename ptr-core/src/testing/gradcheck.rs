@@ -1,0 +1,1 @@
+//! f64 central finite-difference gradient checks (filled in below).
