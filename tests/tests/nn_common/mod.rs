@@ -179,7 +179,7 @@ pub fn gradcheck<M: Module<Ad64> + Clone>(
             let a = g.unwrap_or_else(|| vec![0.0; vals.len()]);
             let mut num = Vec::with_capacity(vals.len());
             for j in 0..vals.len() {
-                let mut eval = |delta: f64| {
+                let eval = |delta: f64| {
                     let mut map = base.clone();
                     let mut v = vals.clone();
                     v[j] += delta;
