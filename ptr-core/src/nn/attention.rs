@@ -40,7 +40,7 @@ impl MhaConfig {
     pub fn init<B: Backend>(&self, device: &B::Device, rng: &mut StdRng) -> MultiHeadAttention<B> {
         let d = self.d_model;
         assert!(
-            self.n_heads > 0 && d % self.n_heads == 0,
+            self.n_heads > 0 && d.is_multiple_of(self.n_heads),
             "MhaConfig: d_model {d} not divisible by n_heads {}",
             self.n_heads
         );

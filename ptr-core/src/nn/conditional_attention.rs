@@ -48,7 +48,7 @@ impl ConditionalCrossAttentionConfig {
     ) -> ConditionalCrossAttention<B> {
         let d = self.d_model;
         assert!(
-            self.n_heads > 0 && d % self.n_heads == 0,
+            self.n_heads > 0 && d.is_multiple_of(self.n_heads),
             "ConditionalCrossAttentionConfig: d_model {d} not divisible by n_heads {}",
             self.n_heads
         );

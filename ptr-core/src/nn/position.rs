@@ -15,7 +15,7 @@ pub fn sine_embed<B: Backend, const D: usize>(pos: &Tensor<B, D>, hidden: usize)
         "sine_embed: positions {s:?} must end in 2 (x, y)"
     );
     assert!(
-        hidden % 4 == 0 && hidden > 0,
+        hidden.is_multiple_of(4) && hidden > 0,
         "sine_embed: hidden {hidden} must be a positive multiple of 4"
     );
     let half = hidden / 2;
