@@ -64,23 +64,91 @@ impl ConditionalCrossAttentionConfig {
             ca_kpos_proj: lin(rng),
             ca_v_proj: lin(rng),
             ca_qpos_sine_proj: lin(rng),
-            cross_attn: CrossAttnOut {
-                out_proj: lin(rng),
-                dropout: Dropout::new(self.dropout, rng),
-            },
+            cross_attn: ProjectedAttention::new(d, self.n_heads, self.dropout, device, rng),
             n_heads: self.n_heads,
         }
     }
 }
 
-/// The attention core's output projection (path `cross_attn.out_proj`) and weight dropout.
+/// Multi-head attention over already projected queries, keys and values, then the output
+/// projection (path `out_proj`): the attention core of MTR's decoder layers, whose q/k/v
+/// projections are separate Linear layers (`sa_qcontent_proj`, ...). Queries and keys may be
+/// wider than values (the conditional concatenation).
 #[derive(Clone, Debug)]
-pub struct CrossAttnOut<B: Backend> {
+pub struct ProjectedAttention<B: Backend> {
     pub out_proj: Linear<B>,
     pub dropout: Dropout,
+    pub n_heads: usize,
 }
 
-crate::impl_module!(CrossAttnOut { out_proj, dropout });
+crate::impl_module!(ProjectedAttention { out_proj, dropout });
+
+impl<B: Backend> ProjectedAttention<B> {
+    /// A core of width `d` (out-projection `d -> d`, zero bias as PyTorch's MHA).
+    pub fn new(
+        d: usize,
+        n_heads: usize,
+        dropout: f64,
+        device: &B::Device,
+        rng: &mut StdRng,
+    ) -> Self {
+        let mut out_proj = LinearConfig::new(d, d).init(device, rng);
+        out_proj.bias = Some(super::param::Param::new(Tensor::zeros([d], device)));
+        ProjectedAttention {
+            out_proj,
+            dropout: Dropout::new(dropout, rng),
+            n_heads,
+        }
+    }
+
+    /// `q [b, nq, h * e]`, `k [b, nk, h * e]`, `v [b, nk, h * ev]` -> `[b, nq, d]`; `scale`
+    /// defaults to `1/sqrt(e)`.
+    #[track_caller]
+    pub fn forward(
+        &self,
+        q: &Tensor<B, 3>,
+        k: &Tensor<B, 3>,
+        v: &Tensor<B, 3>,
+        keys: CrossKeys<'_, B>,
+        scale: Option<f64>,
+    ) -> Tensor<B, 3> {
+        let h = self.n_heads;
+        let [b, nq, dq] = q.dims();
+        let [bk, nk, dk] = k.dims();
+        let [_, nv, dv] = v.dims();
+        assert!(
+            b == bk && dq == dk && nk == nv && dq.is_multiple_of(h) && dv.is_multiple_of(h),
+            "ProjectedAttention: q {:?}, k {:?}, v {:?} with {h} heads",
+            q.dims(),
+            k.dims(),
+            v.dims()
+        );
+        let (e, ev) = (dq / h, dv / h);
+        let scale = scale.unwrap_or(1.0 / (e as f64).sqrt());
+        let qh = q.reshape([b, nq, h, e]);
+        let kh = k.reshape([b, nk, h, e]);
+        let vh = v.reshape([b, nk, h, ev]);
+        let ctx = match keys {
+            CrossKeys::All(kpm) => {
+                let p = |x: Tensor<B, 4>| x.permute([0, 2, 1, 3]);
+                let (ctx, _) = attend(
+                    &p(qh),
+                    &p(kh),
+                    &p(vh),
+                    kpm,
+                    &self.dropout,
+                    false,
+                    Some(scale),
+                );
+                merge_heads(&ctx)
+            }
+            CrossKeys::Indexed(idx) => {
+                gather_attention(&qh, &kh, &vh, idx, scale, &self.dropout).reshape([b, nq, h * ev])
+            }
+        };
+        self.out_proj.forward(&ctx)
+    }
+}
 
 #[derive(Clone, Debug)]
 pub struct ConditionalCrossAttention<B: Backend> {
@@ -90,7 +158,7 @@ pub struct ConditionalCrossAttention<B: Backend> {
     pub ca_kpos_proj: Linear<B>,
     pub ca_v_proj: Linear<B>,
     pub ca_qpos_sine_proj: Linear<B>,
-    pub cross_attn: CrossAttnOut<B>,
+    pub cross_attn: ProjectedAttention<B>,
     pub n_heads: usize,
 }
 
@@ -147,29 +215,14 @@ impl<B: Backend> ConditionalCrossAttention<B> {
             k = k + &kp;
         }
         let qs = self.ca_qpos_sine_proj.forward(query_sine_embed);
-        let qh = Tensor::cat(&[q.reshape([b, nq, h, e]), qs.reshape([b, nq, h, e])], 3);
-        let kh = Tensor::cat(&[k.reshape([b, nk, h, e]), kp.reshape([b, nk, h, e])], 3);
-        let vh = v.reshape([b, nk, h, e]);
-        let scale = 1.0 / ((2 * e) as f64).sqrt();
-        let ctx = match keys {
-            CrossKeys::All(kpm) => {
-                let p = |x: Tensor<B, 4>| x.permute([0, 2, 1, 3]);
-                let (ctx, _) = attend(
-                    &p(qh),
-                    &p(kh),
-                    &p(vh),
-                    kpm,
-                    &self.cross_attn.dropout,
-                    false,
-                    Some(scale),
-                );
-                merge_heads(&ctx)
-            }
-            CrossKeys::Indexed(idx) => {
-                gather_attention(&qh, &kh, &vh, idx, scale, &self.cross_attn.dropout)
-                    .reshape([b, nq, d])
-            }
+        let cat = |a: Tensor<B, 3>, b2: Tensor<B, 3>, n: usize| -> Tensor<B, 3> {
+            let t: Tensor<B, 4> =
+                Tensor::cat(&[a.reshape([b, n, h, e]), b2.reshape([b, n, h, e])], 3);
+            t.reshape([b, n, 2 * d])
         };
-        self.cross_attn.out_proj.forward(&ctx)
+        let qh = cat(q, qs, nq);
+        let kh = cat(k, kp, nk);
+        let scale = 1.0 / ((2 * e) as f64).sqrt();
+        self.cross_attn.forward(&qh, &kh, &v, keys, Some(scale))
     }
 }

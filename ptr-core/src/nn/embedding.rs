@@ -62,7 +62,7 @@ impl<B: Backend> Embedding<B> {
             "Embedding::forward: output rank {D2} must be {}",
             D + 1
         );
-        let [n, d] = self.weight.dims();
+        let d = self.weight.dims()[1];
         let s = ids.dims();
         let flat: IntTensor<B, 1> = ids.reshape([ids.numel()]);
         let mut out = self.weight.val().index_select(0, &flat);
@@ -72,7 +72,6 @@ impl<B: Backend> Embedding<B> {
                 .reshape([s.iter().product::<usize>(), 1]);
             out = out.mask_fill(&pad, 0.0);
         }
-        let _ = n;
         let mut shape = [0usize; D2];
         shape[..D].copy_from_slice(&s);
         shape[D] = d;

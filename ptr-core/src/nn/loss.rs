@@ -28,7 +28,7 @@ pub fn cross_entropy_per_sample<B: Backend>(
     target: &IntTensor<B, 1>,
     label_smoothing: f64,
 ) -> Tensor<B, 1> {
-    let [n, c] = logits.dims();
+    let n = logits.dims()[0];
     assert_eq!(
         target.dims(),
         [n],
@@ -45,7 +45,6 @@ pub fn cross_entropy_per_sample<B: Backend>(
     } else {
         nll
     };
-    let _ = c;
     loss.reshape([n])
 }
 

@@ -22,7 +22,7 @@ pub mod transformer;
 pub use attention::{MhaConfig, MultiHeadAttention};
 pub use batch_norm::{BatchNorm1d, BatchNormConfig};
 pub use conditional_attention::{
-    ConditionalCrossAttention, ConditionalCrossAttentionConfig, CrossKeys,
+    ConditionalCrossAttention, ConditionalCrossAttentionConfig, CrossKeys, ProjectedAttention,
 };
 pub use dropout::Dropout;
 pub use embedding::{Embedding, EmbeddingConfig};
