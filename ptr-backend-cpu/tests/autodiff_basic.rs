@@ -86,3 +86,29 @@ fn inner_backend_has_no_graph() {
     let v = y.to_vec();
     assert!((v[0] + v[1] - 1.0).abs() < 1e-6);
 }
+
+#[test]
+#[should_panic(expected = "matmul: shapes [2, 3] and [4, 5] are not compatible")]
+fn shape_errors_name_op_and_shapes() {
+    let d = CpuDevice;
+    let a = Tensor::<A, 2>::zeros([2, 3], &d);
+    let b = Tensor::<A, 2>::zeros([4, 5], &d);
+    let _ = a.matmul(&b);
+}
+
+#[test]
+#[should_panic(expected = "add: shapes [2, 3] and [3, 2] cannot be broadcast")]
+fn broadcast_errors_name_op_and_shapes() {
+    let d = CpuDevice;
+    let _ = Tensor::<A, 2>::zeros([2, 3], &d) + Tensor::<A, 2>::zeros([3, 2], &d);
+}
+
+#[test]
+fn deep_chain_drops_without_stack_overflow() {
+    let d = CpuDevice;
+    let mut x = Tensor::<A, 1>::from_vec(vec![1.0], [1], &d).require_grad();
+    for _ in 0..100_000 {
+        x = x.add_scalar(1e-6);
+    }
+    drop(x);
+}

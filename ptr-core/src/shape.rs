@@ -37,9 +37,10 @@ pub fn broadcast_shapes(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
 /// Broadcast shape of two shapes or a panic naming the op and both shapes.
 #[track_caller]
 pub fn broadcast_or_panic(op: &str, a: &[usize], b: &[usize]) -> Vec<usize> {
-    broadcast_shapes(a, b).unwrap_or_else(|| {
-        panic!("{op}: shapes {a:?} and {b:?} cannot be broadcast (ranks must match; each dim equal or 1)")
-    })
+    match broadcast_shapes(a, b) {
+        Some(s) => s,
+        None => panic!("{op}: shapes {a:?} and {b:?} cannot be broadcast (ranks must match; each dim equal or 1)"),
+    }
 }
 
 /// The dims along which `from` was broadcast to reach `to` (size 1 in `from`, larger in `to`).

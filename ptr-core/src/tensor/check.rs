@@ -92,9 +92,10 @@ pub fn cat(op: &str, shapes: &[Vec<usize>], dim: usize) {
 
 #[track_caller]
 pub fn matmul(op: &str, a: &[usize], b: &[usize]) -> Vec<usize> {
-    crate::shape::matmul_shape(a, b).unwrap_or_else(|| {
-        panic!("{op}: shapes {a:?} and {b:?} are not compatible (need rank >= 2, [.., m, k] @ [.., k, n], batch dims broadcastable)")
-    })
+    match crate::shape::matmul_shape(a, b) {
+        Some(s) => s,
+        None => panic!("{op}: shapes {a:?} and {b:?} are not compatible (need rank >= 2, [.., m, k] @ [.., k, n], batch dims broadcastable)"),
+    }
 }
 
 /// Gather-style index: same rank as `x`, every dim but `dim` no larger than `x`'s.
