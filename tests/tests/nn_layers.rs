@@ -389,3 +389,40 @@ fn embedding_lookup_and_padding() {
     let w = e.weight.val().to_vec_f64();
     assert_eq!(y.to_vec_f64(), vec![w[6], w[7], 0.0, 0.0, w[6], w[7]]);
 }
+
+#[test]
+fn knn_grid_matches_brute_force_on_clustered_scenes() {
+    // Tokens along a few "roads" (clustered, many exact duplicates) plus scattered outliers.
+    let (b, n, k) = (2, 600, 16);
+    let r = rand_vec(b * n * 3, 0.0, 1.0, 21);
+    let mut pos = Vec::with_capacity(b * n * 3);
+    for i in 0..b * n {
+        let t = r[i * 3] * 200.0 - 100.0;
+        let (x, y) = match i % 4 {
+            0 => (t, 3.0 * r[i * 3 + 1]),
+            1 => (2.0 * r[i * 3 + 1], t),
+            2 => ((t / 10.0).round() * 10.0, 5.0), // duplicates
+            _ => (r[i * 3 + 1] * 400.0 - 200.0, r[i * 3 + 2] * 400.0 - 200.0),
+        };
+        pos.extend_from_slice(&[x, y, r[i * 3 + 2]]);
+    }
+    let valid: Vec<bool> = (0..b * n).map(|i| i % 7 != 3).collect();
+    let got = ptr_core::nn::knn_grid(&pos, &valid, b, n, 3, k);
+    for s in 0..b {
+        for i in (0..n).filter(|&i| valid[s * n + i]) {
+            let d = |j: usize| -> f64 {
+                (0..3)
+                    .map(|c| (pos[(s * n + i) * 3 + c] - pos[(s * n + j) * 3 + c]).powi(2))
+                    .sum()
+            };
+            let mut cand: Vec<usize> = (0..n).filter(|&j| valid[s * n + j]).collect();
+            cand.sort_by(|&a, &b| d(a).partial_cmp(&d(b)).unwrap());
+            let want: Vec<i64> = cand.iter().take(k).map(|&j| j as i64).collect();
+            assert_eq!(
+                &got[(s * n + i) * k..(s * n + i + 1) * k],
+                &want[..],
+                "sample {s} token {i}"
+            );
+        }
+    }
+}

@@ -28,7 +28,7 @@ pub use dropout::Dropout;
 pub use embedding::{Embedding, EmbeddingConfig};
 pub use layer_norm::{LayerNorm, LayerNormConfig};
 pub use linear::{Linear, LinearConfig};
-pub use local::{gather_attention, knn_neighbours};
+pub use local::{gather_attention, knn_grid, knn_neighbours};
 pub use loss::Reduction;
 pub use mlp::{Mlp, MlpConfig};
 pub use module::{join_path, Mode, Module, ParamVisitor, ParamVisitorMut};
