@@ -394,3 +394,15 @@ fn losses() {
         },
     );
 }
+
+#[test]
+fn encoder_layer_gelu_with_dropout() {
+    let m = EncoderLayerConfig::new(4, 2, 6)
+        .with_activation(ptr_core::nn::Activation::Gelu)
+        .with_dropout(0.2)
+        .init::<Ad64>(&dev(), &mut rng(12));
+    let inputs = [rand_vec(2 * 3 * 4, -1.0, 1.0, 51)];
+    gradcheck("encoder layer gelu dropout", m, &inputs, true, |m, x| {
+        wsum(&m.forward(&x[0].reshape([2, 3, 4]), None, &Attend::Global(None)), 52)
+    });
+}

@@ -35,4 +35,6 @@ pub use module::{join_path, Mode, Module, ParamVisitor, ParamVisitorMut};
 pub use param::{AutodiffModule, Buffer, Param};
 pub use polyline::{PolylineEncoder, PolylineEncoderConfig};
 pub use position::sine_embed;
-pub use transformer::{Attend, Encoder, EncoderConfig, EncoderLayer, EncoderLayerConfig};
+pub use transformer::{
+    Activation, Attend, Encoder, EncoderConfig, EncoderLayer, EncoderLayerConfig,
+};

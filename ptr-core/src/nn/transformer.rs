@@ -1,7 +1,7 @@
 //! Post-norm transformer encoder layer with the positional embedding added to queries and keys
 //! (MTR's `transformer_encoder_layer.py`, `reference/mtr.md` section 2.3):
 //! `x1 = LN1(src + Drop(MHA(q = src + pos, k = src + pos, v = src)))`,
-//! `y = LN2(x1 + Drop(W2 Drop(ReLU(W1 x1))))`; global attention with a key padding mask, or local
+//! `y = LN2(x1 + Drop(W2 Drop(act(W1 x1))))` (act = ReLU in MTR, GELU optional); global attention with a key padding mask, or local
 //! attention over k-nearest-neighbour lists. Parameter paths follow PyTorch (`self_attn`,
 //! `linear1`, `linear2`, `norm1`, `norm2`).
 
@@ -21,6 +21,27 @@ pub struct EncoderLayerConfig {
     pub d_ffn: usize,
     #[serde(default)]
     pub dropout: f64,
+    /// Feed-forward activation (MTR: ReLU; GameFormer: GELU).
+    #[serde(default)]
+    pub activation: Activation,
+}
+
+/// Activation of the feed-forward block.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    #[default]
+    Relu,
+    /// Erf form, PyTorch's default GELU.
+    Gelu,
+}
+
+impl Activation {
+    pub fn apply<B: Backend, const D: usize>(&self, x: &Tensor<B, D>) -> Tensor<B, D> {
+        match self {
+            Activation::Relu => x.relu(),
+            Activation::Gelu => x.gelu(),
+        }
+    }
 }
 
 impl EncoderLayerConfig {
@@ -30,7 +51,12 @@ impl EncoderLayerConfig {
             n_heads,
             d_ffn,
             dropout: 0.0,
+            activation: Activation::Relu,
         }
+    }
+    pub fn with_activation(mut self, activation: Activation) -> Self {
+        self.activation = activation;
+        self
     }
     pub fn with_dropout(mut self, p: f64) -> Self {
         self.dropout = p;
@@ -49,6 +75,7 @@ impl EncoderLayerConfig {
             dropout: Dropout::new(self.dropout, rng),
             dropout1: Dropout::new(self.dropout, rng),
             dropout2: Dropout::new(self.dropout, rng),
+            activation: self.activation,
         }
     }
 }
@@ -66,6 +93,7 @@ pub struct EncoderLayer<B: Backend> {
     pub dropout1: Dropout,
     /// On the feed-forward output.
     pub dropout2: Dropout,
+    pub activation: Activation,
 }
 
 crate::impl_module!(EncoderLayer {
@@ -106,9 +134,11 @@ impl<B: Backend> EncoderLayer<B> {
             Attend::Local(nb, _) => self.self_attn.forward_local(&qk, &qk, src, nb),
         };
         let x1 = self.norm1.forward(&src.add(&self.dropout1.forward(&a)));
-        let ff = self
-            .linear2
-            .forward(&self.dropout.forward(&self.linear1.forward(&x1).relu()));
+        let ff = self.linear2.forward(
+            &self
+                .dropout
+                .forward(&self.activation.apply(&self.linear1.forward(&x1))),
+        );
         let y = self.norm2.forward(&x1.add(&self.dropout2.forward(&ff)));
         match attend {
             Attend::Local(_, valid) => {
