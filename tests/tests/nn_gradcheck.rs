@@ -403,6 +403,9 @@ fn encoder_layer_gelu_with_dropout() {
         .init::<Ad64>(&dev(), &mut rng(12));
     let inputs = [rand_vec(2 * 3 * 4, -1.0, 1.0, 51)];
     gradcheck("encoder layer gelu dropout", m, &inputs, true, |m, x| {
-        wsum(&m.forward(&x[0].reshape([2, 3, 4]), None, &Attend::Global(None)), 52)
+        wsum(
+            &m.forward(&x[0].reshape([2, 3, 4]), None, &Attend::Global(None)),
+            52,
+        )
     });
 }
