@@ -14,6 +14,7 @@ pub mod error;
 pub mod frame;
 pub mod mtr_sample;
 pub mod polylines;
+pub mod toy;
 
 pub use array::Array;
 pub use commands::{Command, CommandConfig};
