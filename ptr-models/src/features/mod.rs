@@ -12,8 +12,10 @@ pub mod array;
 pub mod commands;
 pub mod error;
 pub mod frame;
+pub mod lane_graph;
 pub mod mtr_sample;
 pub mod polylines;
+pub mod reachable_lanes;
 pub mod toy;
 
 pub use array::Array;
