@@ -193,6 +193,45 @@ pub fn command_from_waypoints(
     cfg.classify(disp, vmax, heading - current.2)
 }
 
+/// Command of `scenario.tracks[track]` from its own logged future after the current step (world frame).
+/// Unknown when the track is not valid at the current step or `masked`.
+pub fn command_for_track(
+    cfg: &CommandConfig,
+    scenario: &crate::scenario::Scenario,
+    track: usize,
+    masked: bool,
+) -> Command {
+    let Some(t) = scenario.tracks.get(track) else {
+        return Command::Unknown;
+    };
+    let cur = scenario.current_time_index.max(0) as usize;
+    let Some(c) = t.states.get(cur).filter(|s| s.valid) else {
+        return if matches!(t.object_type, ObjectType::Pedestrian | ObjectType::Cyclist) {
+            Command::Vru
+        } else {
+            Command::Unknown
+        };
+    };
+    let fut: Vec<FutureState> = t.states[cur + 1..]
+        .iter()
+        .map(|s| FutureState {
+            x: s.center_x,
+            y: s.center_y,
+            heading: s.heading as f64,
+            vx: s.velocity_x as f64,
+            vy: s.velocity_y as f64,
+            valid: s.valid,
+        })
+        .collect();
+    command_from_future(
+        cfg,
+        t.object_type,
+        (c.center_x, c.center_y, c.heading as f64),
+        &fut,
+        masked,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -9,13 +9,17 @@
 //! - `batch`: padded collation and a deterministic, prefetching multi-threaded loader.
 
 pub mod array;
+pub mod batch;
 pub mod commands;
 pub mod error;
 pub mod frame;
+pub mod intention_points;
+pub mod kmeans;
 pub mod lane_graph;
 pub mod mtr_sample;
 pub mod polylines;
 pub mod reachable_lanes;
+pub mod sample;
 pub mod toy;
 
 pub use array::Array;

@@ -129,6 +129,16 @@ pub struct MtrSample {
     pub map_polylines_mask: Array,
     /// `[Nc, Nm, 3]` masked mean xyz of each polyline.
     pub map_polylines_center: Array,
+    /// PTR: each center agent's high-level command (empty when not computed; see `sample.rs`).
+    #[serde(default)]
+    pub center_commands: Vec<super::commands::Command>,
+    /// PTR: reachable lanes `[Nc, Nl, P, 9]`, mask `[Nc, Nl, P]`, centers `[Nc, Nl, 3]` (None when off).
+    #[serde(default)]
+    pub reachable_lanes: Option<Array>,
+    #[serde(default)]
+    pub reachable_lanes_mask: Option<Array>,
+    #[serde(default)]
+    pub reachable_lanes_center: Option<Array>,
 }
 
 impl MtrSample {
@@ -480,6 +490,10 @@ pub fn build_mtr_sample_for(
         map_polylines,
         map_polylines_mask,
         map_polylines_center,
+        center_commands: vec![],
+        reachable_lanes: None,
+        reachable_lanes_mask: None,
+        reachable_lanes_center: None,
     })
 }
 
