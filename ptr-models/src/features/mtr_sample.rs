@@ -520,16 +520,65 @@ pub fn select_nearest_polylines(set: &PolylineSet, target: (f32, f32), k: usize)
 /// Sum of valid xy divided by max(1, count), like MTR's selection center (invalid points are zero).
 fn polyline_center_xy(set: &PolylineSet, i: usize) -> (f32, f32) {
     let p = set.polyline(i);
-    let (mut sx, mut sy, mut n) = (0.0f32, 0.0f32, 0usize);
-    for (j, &m) in set.polyline_mask(i).iter().enumerate() {
-        if m {
-            sx += p[j * set.dim];
-            sy += p[j * set.dim + 1];
-            n += 1;
+    let sx = torch_sum(set.points, |j| p[j * set.dim]);
+    let sy = torch_sum(set.points, |j| p[j * set.dim + 1]);
+    let n = (set.valid_count(i).max(1)) as f32;
+    (sx / n, sy / n)
+}
+
+/// A float32 sum in the order of PyTorch's CPU `sum` over a strided dim with few outputs (`row_sum` in
+/// `SumKernel.cpp`): four interleaved partial sums (element `i` goes to `i % 4`), each accumulated by
+/// `multi_row_sum`'s cascade (levels of `2^max(4, ceil_log2(n/4) / 4)` rows), then
+/// `((p0 + p1) + p2) + p3`, then the `n % 4` tail into `p0` before combining. The order matters: polyline
+/// centers are sums of ~20 world coordinates of ~1e3 m, whose rounding decides near-ties in the
+/// 768-nearest ranking; summing in MTR's order reproduces its ranking and its centers bit for bit.
+pub fn torch_sum(n: usize, x: impl Fn(usize) -> f32) -> f32 {
+    const ILP: usize = 4;
+    const LEVELS: usize = 4;
+    let rows = n / ILP;
+    let ceil_log2 = if rows <= 1 {
+        0
+    } else {
+        (usize::BITS - (rows - 1).leading_zeros()) as usize
+    };
+    let power = 4.max(ceil_log2 / LEVELS);
+    let step = 1usize << power;
+    let mask = step - 1;
+    let mut acc = [[0.0f32; ILP]; LEVELS];
+    let mut r = 0;
+    while r + step <= rows {
+        for _ in 0..step {
+            for k in 0..ILP {
+                acc[0][k] += x(r * ILP + k);
+            }
+            r += 1;
+        }
+        for j in 1..LEVELS {
+            for k in 0..ILP {
+                acc[j][k] += acc[j - 1][k];
+                acc[j - 1][k] = 0.0;
+            }
+            if r & (mask << (j * power)) != 0 {
+                break;
+            }
         }
     }
-    let n = n.max(1) as f32;
-    (sx / n, sy / n)
+    while r < rows {
+        for k in 0..ILP {
+            acc[0][k] += x(r * ILP + k);
+        }
+        r += 1;
+    }
+    for j in 1..LEVELS {
+        for k in 0..ILP {
+            acc[0][k] += acc[j][k];
+        }
+    }
+    let mut p = acc[0];
+    for i in rows * ILP..n {
+        p[0] += x(i);
+    }
+    ((p[0] + p[1]) + p[2]) + p[3]
 }
 
 /// `create_map_data_for_center_objects`: select, transform into each agent frame, add pre_xy.
@@ -569,7 +618,7 @@ fn map_for_centers(
                 let q = &src[j * RAW_POINT_DIM..(j + 1) * RAW_POINT_DIM];
                 local[j] = fr.to_local(q[0], q[1]);
             }
-            let (mut sx, mut sy, mut sz, mut n) = (0.0f32, 0.0f32, 0.0f32, 0usize);
+            let mut n = 0usize;
             for j in 0..p {
                 if !smask[j] {
                     continue;
@@ -582,15 +631,14 @@ fn map_for_centers(
                 let (px, py) = if j == 0 { local[0] } else { local[j - 1] };
                 let z = q[2] - fr.z;
                 o.copy_from_slice(&[x, y, z, dx, dy, q[5], q[6], px, py]);
-                sx += x;
-                sy += y;
-                sz += z;
                 n += 1;
             }
             for (j, &m) in smask.iter().enumerate() {
                 mask.set(&[ci, mi, j], m as u8 as f32);
             }
             let n = n.max(1) as f32;
+            let sum = |d: usize| torch_sum(p, |j| out[j * MAP_FEATURE_DIM + d]);
+            let (sx, sy, sz) = (sum(0), sum(1), sum(2));
             centers
                 .slice_mut(&[ci, mi])
                 .copy_from_slice(&[sx / n, sy / n, sz / n]);
