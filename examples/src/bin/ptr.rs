@@ -24,6 +24,8 @@ macro_rules! subcommands {
 
 subcommands! {
     Inspect => inspect, "Print a JSON summary of each Scenario in WOMD TFRecord files";
+    Cluster => cluster, "Intention points by k-means over GT endpoints, per type and vehicle command";
+    Visualize => visualize, "Draw a scenario (PNG or SVG) with map, agents and reachable lanes";
 }
 
 #[derive(Parser)]

@@ -1,4 +1,6 @@
 //! Subcommands of the `ptr` binary (see `src/bin/ptr.rs`): one module per subcommand, each with
 //! `pub struct Args` (clap) and `pub fn run(Args) -> Result<(), Box<dyn Error>>`.
 
+pub mod cluster;
 pub mod inspect;
+pub mod visualize;
