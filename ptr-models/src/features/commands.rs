@@ -14,12 +14,15 @@ use crate::scenario::ObjectType;
 
 use super::frame::wrap_angle;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize,
+)]
 pub enum Command {
     LeftTurn = 0,
     Straight = 1,
     RightTurn = 2,
     Stationary = 3,
+    #[default]
     Unknown = 4,
     Vru = 5,
 }

@@ -17,6 +17,7 @@ pub mod intention_points;
 pub mod kmeans;
 pub mod lane_graph;
 pub mod mtr_sample;
+pub mod planning_sample;
 pub mod polylines;
 pub mod reachable_lanes;
 pub mod sample;
