@@ -26,6 +26,8 @@ subcommands! {
     Inspect => inspect, "Print a JSON summary of each Scenario in WOMD TFRecord files";
     Cluster => cluster, "Intention points by k-means over GT endpoints, per type and vehicle command";
     Visualize => visualize, "Draw a scenario (PNG or SVG) with map, agents and reachable lanes";
+    Synth => synth, "Write synthetic WOMD TFRecord shards";
+    SynthStats => synth_stats, "Print realism statistics (JSON) of Scenario shards matching a glob";
 }
 
 #[derive(Parser)]

@@ -4,3 +4,5 @@
 pub mod cluster;
 pub mod inspect;
 pub mod visualize;
+pub mod synth;
+pub mod synth_stats;
