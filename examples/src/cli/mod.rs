@@ -3,6 +3,6 @@
 
 pub mod cluster;
 pub mod inspect;
-pub mod visualize;
 pub mod synth;
 pub mod synth_stats;
+pub mod visualize;

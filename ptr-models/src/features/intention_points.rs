@@ -173,3 +173,16 @@ impl IntentionPoints {
         Ok(ip)
     }
 }
+
+impl IntentionPoints {
+    /// The default set for the synthetic world, shipped with the crate. Made with
+    /// `ptr synth --out DIR --scenarios 4096 --seed 1000` then
+    /// `ptr cluster --scenarios 'DIR/*.tfrecord' --out intention_points_synthetic.json --seed 0`.
+    pub fn synthetic_default() -> Self {
+        Self::from_json(
+            include_str!("intention_points_synthetic.json"),
+            "intention_points_synthetic.json",
+        )
+        .expect("the shipped intention point file is valid (tested)")
+    }
+}
