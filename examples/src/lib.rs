@@ -1,4 +1,5 @@
 //! Examples and the `ptr` command-line tool.
 
 pub mod bench_data;
+pub mod bench_features;
 pub mod cli;

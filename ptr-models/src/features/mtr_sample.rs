@@ -606,42 +606,39 @@ fn map_for_centers(
     let mut polys = Array::zeros(&[nc, nm, p, MAP_FEATURE_DIM]);
     let mut mask = Array::zeros(&[nc, nm, p]);
     let mut centers = Array::zeros(&[nc, nm, 3]);
+    let pd = p * MAP_FEATURE_DIM;
     for (ci, fr) in frames.iter().enumerate() {
         let (ox, oy) = fr.rotate_back(cfg.center_offset_of_map[0], cfg.center_offset_of_map[1]);
         let sel = select_nearest_polylines(&set, (fr.x + ox, fr.y + oy), cfg.num_of_src_polylines);
         for (mi, &si) in sel.iter().enumerate() {
+            let row = ci * nm + mi;
             let src = set.polyline(si);
             let smask = set.polyline_mask(si);
-            let out = polys.slice_mut(&[ci, mi]);
-            let mut local = vec![(0.0f32, 0.0f32); p];
-            for j in 0..p {
-                let q = &src[j * RAW_POINT_DIM..(j + 1) * RAW_POINT_DIM];
-                local[j] = fr.to_local(q[0], q[1]);
-            }
+            let out = &mut polys.data[row * pd..(row + 1) * pd];
+            let mk = &mut mask.data[row * p..(row + 1) * p];
             let mut n = 0usize;
-            for j in 0..p {
+            let mut prev = (0.0f32, 0.0f32);
+            for (j, (q, o)) in src
+                .chunks_exact(RAW_POINT_DIM)
+                .zip(out.chunks_exact_mut(MAP_FEATURE_DIM))
+                .enumerate()
+            {
                 if !smask[j] {
                     continue;
                 }
-                let q = &src[j * RAW_POINT_DIM..(j + 1) * RAW_POINT_DIM];
-                let o = &mut out[j * MAP_FEATURE_DIM..(j + 1) * MAP_FEATURE_DIM];
-                let (x, y) = local[j];
+                let (x, y) = fr.to_local(q[0], q[1]);
                 let (dx, dy) = fr.rotate(q[3], q[4]);
-                // pre_xy: the previous point of the polyline (point 0 uses itself), taken before masking.
-                let (px, py) = if j == 0 { local[0] } else { local[j - 1] };
-                let z = q[2] - fr.z;
-                o.copy_from_slice(&[x, y, z, dx, dy, q[5], q[6], px, py]);
+                // pre_xy: the previous point of the polyline (point 0 uses itself); valid points come first.
+                let (px, py) = if j == 0 { (x, y) } else { prev };
+                o.copy_from_slice(&[x, y, q[2] - fr.z, dx, dy, q[5], q[6], px, py]);
+                prev = (x, y);
+                mk[j] = 1.0;
                 n += 1;
-            }
-            for (j, &m) in smask.iter().enumerate() {
-                mask.set(&[ci, mi, j], m as u8 as f32);
             }
             let n = n.max(1) as f32;
             let sum = |d: usize| torch_sum(p, |j| out[j * MAP_FEATURE_DIM + d]);
             let (sx, sy, sz) = (sum(0), sum(1), sum(2));
-            centers
-                .slice_mut(&[ci, mi])
-                .copy_from_slice(&[sx / n, sy / n, sz / n]);
+            centers.data[row * 3..row * 3 + 3].copy_from_slice(&[sx / n, sy / n, sz / n]);
         }
     }
     (polys, mask, centers)
