@@ -75,10 +75,7 @@ fn png_pixels_and_svg_text() {
     assert_eq!((bg.red(), bg.green(), bg.blue()), (255, 255, 255));
     let svg = render_svg(&scene);
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-    assert_eq!(
-        svg.matches("<polyline").count() + svg.matches("<polygon").count() > 20,
-        true
-    );
+    assert!(svg.matches("<polyline").count() + svg.matches("<polygon").count() > 20);
     assert!(svg.contains(">0</text>")); // SDC label
     let dir = out_dir();
     std::fs::create_dir_all(&dir).unwrap();

@@ -52,17 +52,18 @@ impl<'a> LaneGraph<'a> {
             for i in 1..xy.len() {
                 cum[i] = cum[i - 1] + (xy[i].0 - xy[i - 1].0).hypot(xy[i].1 - xy[i - 1].1);
             }
-            let mut heading = vec![0.0; xy.len()];
-            for i in 0..xy.len() {
-                let (a, b) = if i + 1 < xy.len() {
-                    (i, i + 1)
-                } else if i > 0 {
-                    (i - 1, i)
-                } else {
-                    (0, 0)
-                };
-                heading[i] = (xy[b].1 - xy[a].1).atan2(xy[b].0 - xy[a].0);
-            }
+            let heading: Vec<f64> = (0..xy.len())
+                .map(|i| {
+                    let (a, b) = if i + 1 < xy.len() {
+                        (i, i + 1)
+                    } else if i > 0 {
+                        (i - 1, i)
+                    } else {
+                        (0, 0)
+                    };
+                    (xy[b].1 - xy[a].1).atan2(xy[b].0 - xy[a].0)
+                })
+                .collect();
             by_id.entry(f.id).or_insert(lanes.len());
             lanes.push(GraphLane {
                 id: f.id,

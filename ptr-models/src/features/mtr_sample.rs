@@ -532,6 +532,8 @@ fn polyline_center_xy(set: &PolylineSet, i: usize) -> (f32, f32) {
 /// `((p0 + p1) + p2) + p3`, then the `n % 4` tail into `p0` before combining. The order matters: polyline
 /// centers are sums of ~20 world coordinates of ~1e3 m, whose rounding decides near-ties in the
 /// 768-nearest ranking; summing in MTR's order reproduces its ranking and its centers bit for bit.
+// Index loops mirror the reference kernel's structure, which is the point of this function.
+#[allow(clippy::needless_range_loop)]
 pub fn torch_sum(n: usize, x: impl Fn(usize) -> f32) -> f32 {
     const ILP: usize = 4;
     const LEVELS: usize = 4;

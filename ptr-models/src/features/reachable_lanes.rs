@@ -381,10 +381,10 @@ pub fn polylines_from_routes(
         for pc in &r.pieces {
             let l = &graph.lanes[pc.lane];
             let cov = best[pc.lane].get_or_insert_with(|| vec![(f64::INFINITY, 0u8); l.len()]);
-            for j in pc.from..=pc.to {
+            for (j, c) in cov.iter_mut().enumerate().take(pc.to + 1).skip(pc.from) {
                 let s = pc.s_from + l.cum[j] - l.cum[pc.from];
-                cov[j].0 = cov[j].0.min(s);
-                cov[j].1 |= command_bit(r.command);
+                c.0 = c.0.min(s);
+                c.1 |= command_bit(r.command);
             }
         }
     }
