@@ -65,8 +65,23 @@ fn t_junction_routes_commands_and_lane_change() {
         "{r:?}"
     );
     assert!(!r.contains(&LEFT_TURN) && !r.contains(&WEST_OUT));
-    // no straight route at a T junction
-    assert!(reachable_lanes(&s, &g, 0, Some(Command::Straight), &cfg, &cc).is_empty());
+    // no straight route at a T junction: nothing matches; by default the unfiltered set is kept instead
+    let strict = ReachableLaneConfig {
+        fallback_unfiltered: false,
+        ..cfg.clone()
+    };
+    assert!(reachable_lanes(&s, &g, 0, Some(Command::Straight), &strict, &cc).is_empty());
+    assert_eq!(
+        ids(&reachable_lanes(
+            &s,
+            &g,
+            0,
+            Some(Command::Straight),
+            &cfg,
+            &cc
+        )),
+        ids(&all)
+    );
     // Unknown keeps all
     assert_eq!(
         ids(&reachable_lanes(
@@ -126,7 +141,10 @@ fn neighbour_choice_and_agent_types() {
         .map(|r| (r.command, r.lane_changes))
         .collect();
     cmds.sort();
-    assert_eq!(cmds, vec![(Command::LeftTurn, 1), (Command::RightTurn, 0)]);
+    // at 4 m/s it covers 32 m in 8 s and stays 28 m short of the junction: both routes count as straight
+    assert_eq!(cmds, vec![(Command::Straight, 0), (Command::Straight, 1)]);
+    let ids_c = ids(&cyc);
+    assert!(ids_c.contains(&RIGHT_TURN) && ids_c.contains(&LEFT_TURN));
     // pedestrians get none by default, but can be enabled
     assert!(reachable_lanes(&s, &g, 3, None, &cfg, &cc).is_empty());
     // the oncoming westbound car has one straight route on its through lane only

@@ -10,11 +10,15 @@
 //!    up to the distance reachable in the horizon with a generous bound:
 //!    `min(v T + a_max T^2 / 2, v_max T)`, at least `min_distance_m`.
 //! 3. Every route ends where the distance runs out or at a dead end; its command is the heading change
-//!    from the agent's heading to the route's last point ([`CommandConfig::turn_from_heading_change`]).
+//!    ([`CommandConfig::turn_from_heading_change`]) from the agent's heading to the route point at the
+//!    distance covered at constant speed in the horizon (at least `min_command_distance_m`), i.e. the
+//!    quantity the agent's own command rule measures (the far end of the generous search would often
+//!    turn where the agent never gets).
 //! 4. The covered lane points (each with its shortest route distance, and the set of route commands through
 //!    it) are cut into 20-point polylines per lane run; with a command given, only points on a route of
 //!    that command are kept (Stationary keeps the first `stationary_keep_distance_m`; Unknown / VRU keep
-//!    all); the `num_lanes` (192) polylines nearest to the agent are kept, ascending by distance.
+//!    all; when the filter leaves nothing, the unfiltered set is kept if `fallback_unfiltered`); the
+//!    `num_lanes` (192) polylines nearest to the agent are kept, ascending by distance.
 //!
 //! Point features (agent frame, 9): `[x, y, dir_x, dir_y, pre_x, pre_y, s, lane_type_id, speed_limit]`
 //! with `s` the distance along the route (m) and the speed limit in m/s; `pre` is the previous point of
@@ -54,6 +58,13 @@ pub struct ReachableLaneConfig {
     /// Polylines are ranked by distance to this agent-frame point.
     pub center_offset: [f64; 2],
     pub stationary_keep_distance_m: f64,
+    /// A route's command is its heading change at the distance the agent covers at constant speed in
+    /// the horizon (at least this many metres), or at its end when shorter: the same quantity the
+    /// agent's own command measures, not the heading at the far (generous) end of the search.
+    pub min_command_distance_m: f64,
+    /// When a command filter would leave no lane, keep the unfiltered set (a rule mismatch should not
+    /// leave an agent without lanes).
+    pub fallback_unfiltered: bool,
 }
 
 impl Default for ReachableLaneConfig {
@@ -72,6 +83,8 @@ impl Default for ReachableLaneConfig {
             pedestrians: false,
             center_offset: [0.0, 0.0],
             stationary_keep_distance_m: 10.0,
+            min_command_distance_m: 10.0,
+            fallback_unfiltered: true,
         }
     }
 }
@@ -186,10 +199,26 @@ struct Search<'g, 'a> {
     cmd_cfg: &'g CommandConfig,
     heading: f64,
     max_d: f64,
+    /// Route distance at which a route's heading change decides its command.
+    cmd_d: f64,
     routes: Vec<Route>,
 }
 
 impl Search<'_, '_> {
+    /// Heading of the first route point at route distance >= `d` (the last point if none is).
+    fn heading_at(&self, pieces: &[Piece], d: f64) -> f64 {
+        for pc in pieces {
+            let l = &self.graph.lanes[pc.lane];
+            for j in pc.from..=pc.to {
+                if pc.s_from + l.cum[j] - l.cum[pc.from] >= d {
+                    return l.heading[j];
+                }
+            }
+        }
+        let last = pieces.last().expect("route has a piece");
+        self.graph.lanes[last.lane].heading[last.to]
+    }
+
     fn dfs(
         &mut self,
         pieces: &mut Vec<Piece>,
@@ -272,8 +301,7 @@ impl Search<'_, '_> {
             }
         }
         if !extended && self.routes.len() < self.cfg.max_routes {
-            let last = pieces.last().expect("route has a piece");
-            let h = self.graph.lanes[last.lane].heading[last.to];
+            let h = self.heading_at(pieces, self.cmd_d);
             let command = self.cmd_cfg.turn_from_heading_change(h - self.heading);
             let lane_changes = pieces
                 .windows(2)
@@ -305,6 +333,7 @@ pub fn find_routes(
         cmd_cfg,
         heading,
         max_d: cfg.reach_distance(speed),
+        cmd_d: (speed * cfg.horizon_s).max(cfg.min_command_distance_m),
         routes: vec![],
     };
     for (lane, from, s0) in start_lanes(graph, pos, heading, object_type, cfg) {
@@ -354,6 +383,9 @@ pub fn reachable_lanes(
         cmd_cfg,
     );
     let mut out = polylines_from_routes(graph, &routes, &frame, command, cfg);
+    if out.is_empty() && command.is_some() && cfg.fallback_unfiltered {
+        out = polylines_from_routes(graph, &routes, &frame, None, cfg);
+    }
     out.routes = routes;
     out
 }
