@@ -1,12 +1,15 @@
 //! Features: everything that turns a [`Scenario`](crate::scenario::Scenario) into model inputs and labels,
 //! as plain `f32` arrays with shapes ([`Array`]); models convert them to tensors.
 //!
-//! - `mtr_sample`: MTR's agent-centric scene sample (`reference/mtr.md` 1), built on `frame` and `polylines`;
+//! - `mtr_sample`: MTR's agent-centric scene sample (`reference/mtr.md` 1), built on `frame` and
+//!   `polylines`; matches the official pipeline's tensors on the real scenario (with the typo switch);
 //! - `commands`: PTR's high-level commands;
 //! - `lane_graph`, `reachable_lanes`: PTR's reachable-lane polylines;
+//! - `sample`: MTR + commands + reachable lanes, with teacher-student command masking;
 //! - `planning_sample`: the GameFormer/DIPP ego-centric planning sample (`reference/gameformer_dipp.md` 1);
 //! - `kmeans`, `intention_points`: intention points per type and per vehicle command;
-//! - `batch`: padded collation and a deterministic, prefetching multi-threaded loader.
+//! - `batch`: padded collation and a deterministic, prefetching multi-threaded loader;
+//! - `toy`: hand-made scenarios (a T junction) for tests and pictures.
 
 pub mod array;
 pub mod batch;
@@ -24,6 +27,11 @@ pub mod sample;
 pub mod toy;
 
 pub use array::Array;
+pub use batch::{collate, mtr_loader, LoaderConfig, MtrBatch, PrefetchLoader};
 pub use commands::{Command, CommandConfig};
 pub use error::FeatureError;
+pub use intention_points::IntentionPoints;
 pub use mtr_sample::{build_mtr_sample, build_mtr_sample_for, MtrFeatureConfig, MtrSample};
+pub use planning_sample::{build_planning_sample, PlanningConfig, PlanningSample};
+pub use reachable_lanes::{reachable_lanes, ReachableLaneConfig, ReachableLanes};
+pub use sample::{build_sample, SampleConfig};
