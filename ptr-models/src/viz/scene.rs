@@ -308,7 +308,13 @@ pub fn build_scene(scenario: &Scenario, opts: &SceneOptions) -> Scene {
                 dash: Dash::Solid,
             });
         }
-        let (l, w) = ((s.length as f64).max(0.5), (s.width as f64).max(0.5));
+        // pedestrians are drawn at least 1.2 m wide so they stay visible at street scale
+        let min = if tr.object_type == crate::scenario::ObjectType::Pedestrian {
+            1.2
+        } else {
+            0.5
+        };
+        let (l, w) = ((s.length as f64).max(min), (s.width as f64).max(min));
         let corners = box_corners(s.center_x, s.center_y, s.heading as f64, l, w);
         let outline = if interest.contains(&ti) || Some(ti) == opts.focus_track {
             (style::INTEREST_OUTLINE, 2.5)
