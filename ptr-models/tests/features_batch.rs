@@ -139,3 +139,21 @@ fn prefetch_loader_orders_and_stops_early() {
     assert_eq!(l.next(), Some(0));
     drop(l);
 }
+
+#[test]
+fn planning_samples_stack() {
+    use ptr_models::features::batch::collate_planning;
+    use ptr_models::features::planning_sample::{build_planning_sample, PlanningConfig};
+    let v = variants(3);
+    let cfg = PlanningConfig::default();
+    let ps: Vec<_> = [10usize, 15, 20]
+        .iter()
+        .zip(&v)
+        .map(|(&t, s)| build_planning_sample(s, t, &cfg).unwrap())
+        .collect();
+    let b = collate_planning(&ps);
+    assert_eq!(b.ego.shape, vec![3, 11, 9]);
+    assert_eq!(b.map_lanes.shape, vec![3, 11, 6, 100, 16]);
+    assert_eq!(b.timesteps, vec![10, 15, 20]);
+    assert_eq!(b.neighbors.slice(&[2]), ps[2].neighbors.data.as_slice());
+}

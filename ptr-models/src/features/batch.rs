@@ -304,3 +304,63 @@ pub fn mtr_loader(
         Ok((collate(&samples), skipped))
     })
 }
+
+/// Stacks equally shaped arrays along a new leading dim.
+#[track_caller]
+pub fn stack(arrays: &[&Array]) -> Array {
+    let first = arrays.first().expect("stack of no arrays");
+    let mut shape = vec![arrays.len()];
+    shape.extend_from_slice(&first.shape);
+    let mut data = Vec::with_capacity(shape.iter().product());
+    for a in arrays {
+        assert_eq!(
+            a.shape, first.shape,
+            "stack: shapes {:?} and {:?}",
+            a.shape, first.shape
+        );
+        data.extend_from_slice(&a.data);
+    }
+    Array::from_vec(data, &shape)
+}
+
+/// A batch of GameFormer/DIPP planning samples (fixed shapes, so a plain stack along dim 0).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlanningBatch {
+    pub scenario_ids: Vec<String>,
+    pub timesteps: Vec<usize>,
+    pub origins: Vec<[f64; 3]>,
+    pub ego: Array,
+    pub ego_mask: Array,
+    pub neighbors: Array,
+    pub neighbors_mask: Array,
+    pub map_lanes: Array,
+    pub map_lanes_mask: Array,
+    pub map_crosswalks: Array,
+    pub map_crosswalks_mask: Array,
+    pub gt_future_states: Array,
+    pub gt_future_mask: Array,
+    pub ego_commands: Vec<Command>,
+}
+
+pub fn collate_planning(samples: &[super::planning_sample::PlanningSample]) -> PlanningBatch {
+    assert!(!samples.is_empty(), "collate_planning of no samples");
+    let st = |f: &dyn Fn(&super::planning_sample::PlanningSample) -> &Array| {
+        stack(&samples.iter().map(f).collect::<Vec<_>>())
+    };
+    PlanningBatch {
+        scenario_ids: samples.iter().map(|s| s.scenario_id.clone()).collect(),
+        timesteps: samples.iter().map(|s| s.timestep).collect(),
+        origins: samples.iter().map(|s| s.origin).collect(),
+        ego: st(&|s| &s.ego),
+        ego_mask: st(&|s| &s.ego_mask),
+        neighbors: st(&|s| &s.neighbors),
+        neighbors_mask: st(&|s| &s.neighbors_mask),
+        map_lanes: st(&|s| &s.map_lanes),
+        map_lanes_mask: st(&|s| &s.map_lanes_mask),
+        map_crosswalks: st(&|s| &s.map_crosswalks),
+        map_crosswalks_mask: st(&|s| &s.map_crosswalks_mask),
+        gt_future_states: st(&|s| &s.gt_future_states),
+        gt_future_mask: st(&|s| &s.gt_future_mask),
+        ego_commands: samples.iter().map(|s| s.ego_command).collect(),
+    }
+}
