@@ -62,8 +62,7 @@ async fn init() -> Result<Ctx, WgpuError> {
     let adapter = instance
         .request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
+            ..Default::default()
         })
         .await
         .map_err(|e| WgpuError::NoAdapter(e.to_string()))?;

@@ -61,6 +61,14 @@ pub fn pool_stats() -> (usize, u64) {
     }
 }
 
+/// Buffers the pool ever created in the size class holding `bytes` (tests of buffer reuse).
+pub fn pool_created(bytes: u64) -> u64 {
+    match context::try_ctx() {
+        Ok(c) => c.pool.created(bytes),
+        Err(_) => 0,
+    }
+}
+
 /// For tests and examples: `true` when the GPU is usable. Without one it prints why `what` is
 /// skipped and returns `false`, or panics when env `PTR_REQUIRE_WGPU=1` (CI on lavapipe).
 #[track_caller]

@@ -14,7 +14,14 @@ const MAX_FREE_PER_CLASS: usize = 64;
 /// Free buffers by size class.
 #[derive(Default)]
 pub(crate) struct BufferPool {
-    free: Mutex<HashMap<u64, Vec<wgpu::Buffer>>>,
+    classes: Mutex<HashMap<u64, Class>>,
+}
+
+/// One size class: its free buffers and how many were ever created.
+#[derive(Default)]
+struct Class {
+    free: Vec<wgpu::Buffer>,
+    created: u64,
 }
 
 /// A storage buffer that returns to the pool on drop.
@@ -37,12 +44,15 @@ fn size_class(bytes: u64) -> u64 {
 impl BufferPool {
     pub(crate) fn take(&self, ctx: &Arc<Ctx>, bytes: u64) -> PooledBuffer {
         let class = size_class(bytes);
-        let reused = self
-            .free
-            .lock()
-            .expect("buffer pool poisoned")
-            .get_mut(&class)
-            .and_then(Vec::pop);
+        let reused = {
+            let mut classes = self.classes.lock().expect("buffer pool poisoned");
+            let entry = classes.entry(class).or_default();
+            let b = entry.free.pop();
+            if b.is_none() {
+                entry.created += 1;
+            }
+            b
+        };
         let buffer = reused.unwrap_or_else(|| {
             ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("ptr-tensor"),
@@ -61,18 +71,25 @@ impl BufferPool {
     }
 
     fn give_back(&self, class: u64, buffer: wgpu::Buffer) {
-        let mut free = self.free.lock().expect("buffer pool poisoned");
-        let list = free.entry(class).or_default();
-        if list.len() < MAX_FREE_PER_CLASS {
-            list.push(buffer);
+        let mut classes = self.classes.lock().expect("buffer pool poisoned");
+        let entry = classes.entry(class).or_default();
+        if entry.free.len() < MAX_FREE_PER_CLASS {
+            entry.free.push(buffer);
         }
     }
 
     /// Number of free buffers and their total bytes (diagnostics and tests).
     pub(crate) fn stats(&self) -> (usize, u64) {
-        let free = self.free.lock().expect("buffer pool poisoned");
-        free.iter()
-            .fold((0, 0), |(n, b), (c, l)| (n + l.len(), b + c * l.len() as u64))
+        let classes = self.classes.lock().expect("buffer pool poisoned");
+        classes.iter().fold((0, 0), |(n, b), (c, e)| {
+            (n + e.free.len(), b + c * e.free.len() as u64)
+        })
+    }
+
+    /// Buffers ever created in the size class that holds `bytes`.
+    pub(crate) fn created(&self, bytes: u64) -> u64 {
+        let classes = self.classes.lock().expect("buffer pool poisoned");
+        classes.get(&size_class(bytes)).map_or(0, |e| e.created)
     }
 }
 

@@ -18,7 +18,3 @@ pub(crate) fn words(xs: &[usize]) -> impl Iterator<Item = u32> + '_ {
         u32::try_from(x).unwrap_or_else(|_| panic!("ptr-backend-wgpu: {x} exceeds u32 indexing"))
     })
 }
-
-/// Maximum tensor rank the kernels index (info buffers are sized by rank at run time; this bounds
-/// the private arrays some kernels keep per thread).
-pub(crate) const MAX_RANK: usize = 8;
