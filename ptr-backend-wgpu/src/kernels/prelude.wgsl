@@ -44,18 +44,22 @@ fn round_(x: f32) -> f32 {
     return t;
 }
 
-// a^b with Rust's powf semantics for negative bases and zeros.
+// a^b with Rust's powf semantics for negative bases and zeros. Non-finite constants are built
+// from runtime bits so that no shader compiler folds them (WGSL constants must be finite).
 fn pow_(a: f32, b: f32) -> f32 {
+    let zero_bits = bitcast<u32>(a) & 0u;
+    let nan = bitcast<f32>(0x7fc00000u | zero_bits);
     if (b == 0.0) { return 1.0; }
+    let odd = (floor(b) == b) && (abs(b % 2.0) == 1.0);
     if (a == 0.0) {
-        if (b > 0.0) { return 0.0; }
-        let odd_neg = (floor(b) == b) && (abs(b % 2.0) == 1.0) && (bitcast<u32>(a) != 0u);
-        return select(bitcast<f32>(0x7f800000u), bitcast<f32>(0xff800000u), odd_neg);
+        if (b > 0.0) { return select(0.0, a, odd); }
+        let inf = bitcast<f32>(0x7f800000u | zero_bits);
+        return select(inf, select(inf, -inf, bitcast<u32>(a) != 0u), odd);
     }
     if (a < 0.0) {
-        if (floor(b) != b) { return bitcast<f32>(0x7fc00000u); }
+        if (floor(b) != b) { return nan; }
         let m = exp2(b * log2(-a));
-        return select(m, -m, abs(b % 2.0) == 1.0);
+        return select(m, -m, odd);
     }
     return exp2(b * log2(a));
 }
