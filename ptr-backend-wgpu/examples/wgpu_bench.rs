@@ -45,9 +45,21 @@ fn main() {
         fields.push(format!("\"matmul_{n}_gflops\": {gflops:.2}"));
     }
     let dims = if quick {
-        Dims { b: 2, n: 32, d: 64, h: 4, ff: 128 }
+        Dims {
+            b: 2,
+            n: 32,
+            d: 64,
+            h: 4,
+            ff: 128,
+        }
     } else {
-        Dims { b: 4, n: 128, d: 256, h: 8, ff: 1024 }
+        Dims {
+            b: 4,
+            n: 128,
+            d: 256,
+            h: 8,
+            ff: 1024,
+        }
     };
     let p = host_params(dims, 7);
     let t = inputs::<W>(&p, &WgpuDevice);

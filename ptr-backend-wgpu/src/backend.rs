@@ -32,7 +32,14 @@ fn scalar_map(x: &GpuTensor, dtype: DType, expr: &str, s0: u32, s1: u32) -> GpuT
 #[track_caller]
 fn select_map(cond: &GpuTensor, a: &GpuTensor, b: &GpuTensor) -> GpuTensor {
     let shape = broadcast_shape(&[&cond.shape, &a.shape, &b.shape], "where");
-    ew::map("where", &[cond, a, b], &shape, a.dtype, "select(c, b, a != 0u)", [0, 0])
+    ew::map(
+        "where",
+        &[cond, a, b],
+        &shape,
+        a.dtype,
+        "select(c, b, a != 0u)",
+        [0, 0],
+    )
 }
 
 /// The device's i32 form of a host int; ints outside i32 are a documented limit of this backend.
@@ -242,7 +249,13 @@ impl Backend for WgpuBackend {
         layout::expand(x, shape)
     }
     fn int_binary(a: GpuTensor, b: GpuTensor, op: IntBinaryOp) -> GpuTensor {
-        binary_map("int_binary", &a, &b, DType::I32, &exprs::int_binary(op, "b"))
+        binary_map(
+            "int_binary",
+            &a,
+            &b,
+            DType::I32,
+            &exprs::int_binary(op, "b"),
+        )
     }
     fn int_scalar(a: GpuTensor, s: i64, op: IntBinaryOp) -> GpuTensor {
         let s = to_i32(s) as u32;
@@ -263,7 +276,13 @@ impl Backend for WgpuBackend {
             };
             return ew::fill(&a.shape.clone(), all as u32, DType::Bool);
         }
-        scalar_map(&a, DType::Bool, &exprs::cmp(op, "i", "s0"), sc as i32 as u32, 0)
+        scalar_map(
+            &a,
+            DType::Bool,
+            &exprs::cmp(op, "i", "s0"),
+            sc as i32 as u32,
+            0,
+        )
     }
     fn int_where(cond: GpuTensor, a: GpuTensor, b: GpuTensor) -> GpuTensor {
         select_map(&cond, &a, &b)

@@ -58,7 +58,8 @@ pub(crate) fn ctx() -> &'static Arc<Ctx> {
 }
 
 async fn init() -> Result<Ctx, WgpuError> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapter = instance
         .request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
@@ -115,7 +116,9 @@ impl Ctx {
                 binding: i as u32,
                 visibility: wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: i < n_ro },
+                    ty: wgpu::BufferBindingType::Storage {
+                        read_only: i < n_ro,
+                    },
                     has_dynamic_offset: false,
                     min_binding_size: None,
                 },
@@ -291,6 +294,9 @@ pub(crate) fn grid1d(n_groups: usize) -> [u32; 3] {
     }
     let x = n_groups.min(MAX);
     let y = n_groups.div_ceil(x);
-    assert!(y <= MAX, "ptr-backend-wgpu: {n_groups} workgroups exceed the dispatch limit");
+    assert!(
+        y <= MAX,
+        "ptr-backend-wgpu: {n_groups} workgroups exceed the dispatch limit"
+    );
     [x as u32, y as u32, 1]
 }

@@ -42,7 +42,11 @@ fn host_matmul(
     tb: bool,
 ) -> (Vec<f64>, Vec<usize>) {
     let r = ash.len();
-    let (m, k) = if ta { (ash[r - 1], ash[r - 2]) } else { (ash[r - 2], ash[r - 1]) };
+    let (m, k) = if ta {
+        (ash[r - 1], ash[r - 2])
+    } else {
+        (ash[r - 2], ash[r - 1])
+    };
     let n = if tb { bsh[r - 2] } else { bsh[r - 1] };
     let bat: Vec<usize> = (0..r - 2).map(|d| ash[d].max(bsh[d])).collect();
     let nb: usize = bat.iter().product();
@@ -67,8 +71,16 @@ fn host_matmul(
             for j in 0..n {
                 let mut s = 0.0;
                 for p in 0..k {
-                    let av = if ta { a[ao * m * k + p * m + i] } else { a[ao * m * k + i * k + p] };
-                    let bv = if tb { b[bo * k * n + j * k + p] } else { b[bo * k * n + p * n + j] };
+                    let av = if ta {
+                        a[ao * m * k + p * m + i]
+                    } else {
+                        a[ao * m * k + i * k + p]
+                    };
+                    let bv = if tb {
+                        b[bo * k * n + j * k + p]
+                    } else {
+                        b[bo * k * n + p * n + j]
+                    };
                     s += av as f64 * bv as f64;
                 }
                 out[z * m * n + i * n + j] = s;
@@ -103,7 +115,13 @@ fn matmul_tiled_batched_broadcast_transposed() {
         let gb = W::float_from_vec(b, bsh, &D);
         let out = W::float_matmul_t(ga, gb, ta, tb);
         assert_eq!(W::float_shape(&out), shape, "case {i}");
-        close(&format!("matmul case {i}"), &W::float_to_vec(&out), &want, 1e-4, 1e-4);
+        close(
+            &format!("matmul case {i}"),
+            &W::float_to_vec(&out),
+            &want,
+            1e-4,
+            1e-4,
+        );
     }
 }
 
@@ -125,7 +143,13 @@ fn fused_ops_match_composites() {
         let y = W::float_softmax(x.clone(), dim);
         let f = W::float_to_vec(&W::float_softmax_backward(y.clone(), g.clone(), dim));
         let c = W::float_to_vec(&composite::softmax_backward::<W>(y, g.clone(), dim));
-        close(&format!("softmax_backward dim {dim}"), &f, &to64(&c), 1e-6, 1e-4);
+        close(
+            &format!("softmax_backward dim {dim}"),
+            &f,
+            &to64(&c),
+            1e-6,
+            1e-4,
+        );
     }
     // Masked softmax with a broadcast mask and one fully masked row.
     let mut m = vec![false; 37 * 300];
@@ -136,24 +160,50 @@ fn fused_ops_match_composites() {
     let f = W::float_to_vec(&W::float_masked_softmax(x.clone(), mask.clone(), 2));
     let c = W::float_to_vec(&composite::masked_softmax::<W>(x.clone(), mask, 2));
     close("masked_softmax", &f, &to64(&c), 1e-6, 1e-4);
-    assert!(f[5 * 300..6 * 300].iter().all(|&v| v == 0.0), "fully masked row is zero");
+    assert!(
+        f[5 * 300..6 * 300].iter().all(|&v| v == 0.0),
+        "fully masked row is zero"
+    );
 
     let gamma = W::float_from_vec(rand_vec(300, 3), &[300], &D);
     let beta = W::float_from_vec(rand_vec(300, 4), &[300], &D);
     for (gm, bt) in [(None, None), (Some(gamma.clone()), Some(beta.clone()))] {
-        let f = W::float_to_vec(&W::float_layer_norm(x.clone(), gm.clone(), bt.clone(), 1e-5));
+        let f = W::float_to_vec(&W::float_layer_norm(
+            x.clone(),
+            gm.clone(),
+            bt.clone(),
+            1e-5,
+        ));
         let c = W::float_to_vec(&composite::layer_norm::<W>(x.clone(), gm.clone(), bt, 1e-5));
         close("layer_norm", &f, &to64(&c), 1e-5, 1e-4);
         let (dx, dgm, dbt) = W::float_layer_norm_backward(x.clone(), gm.clone(), g.clone(), 1e-5);
         let (cx, cgm, cbt) = composite::layer_norm_backward::<W>(x.clone(), gm, g.clone(), 1e-5);
-        close("layer_norm dx", &W::float_to_vec(&dx), &to64(&W::float_to_vec(&cx)), 1e-4, 1e-3);
+        close(
+            "layer_norm dx",
+            &W::float_to_vec(&dx),
+            &to64(&W::float_to_vec(&cx)),
+            1e-4,
+            1e-3,
+        );
         assert_eq!(dgm.is_some(), cgm.is_some());
         if let (Some(a), Some(b)) = (dgm, cgm) {
             assert_eq!(W::float_shape(&a), vec![300]);
-            close("dgamma", &W::float_to_vec(&a), &to64(&W::float_to_vec(&b)), 1e-3, 1e-4);
+            close(
+                "dgamma",
+                &W::float_to_vec(&a),
+                &to64(&W::float_to_vec(&b)),
+                1e-3,
+                1e-4,
+            );
         }
         if let (Some(a), Some(b)) = (dbt, cbt) {
-            close("dbeta", &W::float_to_vec(&a), &to64(&W::float_to_vec(&b)), 1e-3, 1e-4);
+            close(
+                "dbeta",
+                &W::float_to_vec(&a),
+                &to64(&W::float_to_vec(&b)),
+                1e-3,
+                1e-4,
+            );
         }
     }
 }
@@ -205,7 +255,10 @@ fn reductions_and_scans() {
     assert_eq!(W::int_to_vec(&W::float_max_dim(t, 0).1), vec![1]);
     let i = W::int_from_vec(vec![1, -2, 3, 4, 5, -6], &[2, 3], &D);
     assert_eq!(W::int_to_vec(&W::int_sum_dim(i.clone(), 1)), vec![2, 3]);
-    assert_eq!(W::int_to_vec(&W::int_cumsum(i, 0)), vec![1, -2, 3, 5, 3, -3]);
+    assert_eq!(
+        W::int_to_vec(&W::int_cumsum(i, 0)),
+        vec![1, -2, 3, 5, 3, -3]
+    );
 }
 
 #[test]
@@ -242,7 +295,10 @@ fn indexing_sort_and_layout() {
     assert_eq!(W::int_to_vec(&i), vec![0, 1, 0, 1, 0, 1]);
     // Stability on ties.
     let t = W::float_from_vec(vec![2.0, 1.0, 2.0, 1.0], &[4], &D);
-    assert_eq!(W::int_to_vec(&W::float_sort(t, 0, true).1), vec![0, 2, 1, 3]);
+    assert_eq!(
+        W::int_to_vec(&W::float_sort(t, 0, true).1),
+        vec![0, 2, 1, 3]
+    );
     // Layout: permute, slice, slice_assign, cat, expand.
     let p = W::float_permute(x.clone(), &[1, 0]);
     assert_eq!(W::float_shape(&p), vec![4, 3]);
@@ -257,7 +313,10 @@ fn indexing_sort_and_layout() {
     );
     let c = W::float_cat(vec![sl.clone(), x.clone().reshaped_for_test(&[2, 6])], 1);
     assert_eq!(W::float_shape(&c), vec![2, 8]);
-    assert_eq!(W::float_to_vec(&c)[..8], [5.0, 6.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+    assert_eq!(
+        W::float_to_vec(&c)[..8],
+        [5.0, 6.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    );
     let e = W::float_expand(W::float_from_vec(vec![1.0, 2.0], &[2, 1], &D), &[2, 3]);
     assert_eq!(W::float_to_vec(&e), vec![1.0, 1.0, 1.0, 2.0, 2.0, 2.0]);
 }
@@ -293,11 +352,18 @@ fn elementwise_broadcast_casts_and_ints() {
     }
     let m = W::float_cmp(a.clone(), b.clone(), CmpOp::Gt);
     assert_eq!(W::float_shape(&m), vec![3, 2]);
-    assert_eq!(W::bool_to_vec(&m), vec![false, true, false, false, true, true]);
+    assert_eq!(
+        W::bool_to_vec(&m),
+        vec![false, true, false, false, true, true]
+    );
     let w = W::float_where(m.clone(), a.clone(), b.clone());
     assert_eq!(W::float_to_vec(&w), vec![2.0, 1.0, 2.0, 0.5, 3.5, 3.5]);
     assert_eq!(
-        W::int_to_vec(&W::float_to_int(W::float_from_vec(vec![-2.7, 2.7], &[2], &D))),
+        W::int_to_vec(&W::float_to_int(W::float_from_vec(
+            vec![-2.7, 2.7],
+            &[2],
+            &D
+        ))),
         vec![-2, 2]
     );
     let i = W::int_from_vec(vec![7, -7, 5], &[3], &D);
@@ -307,18 +373,24 @@ fn elementwise_broadcast_casts_and_ints() {
         (IntBinaryOp::Rem, vec![1, -1, 0]),
         (IntBinaryOp::Mul, vec![14, -14, 0]),
     ] {
-        assert_eq!(W::int_to_vec(&W::int_binary(i.clone(), j.clone(), op)), want);
+        assert_eq!(
+            W::int_to_vec(&W::int_binary(i.clone(), j.clone(), op)),
+            want
+        );
     }
     assert_eq!(
         W::bool_to_vec(&W::int_cmp_scalar(i.clone(), 1 << 40, CmpOp::Lt)),
         vec![true; 3]
     );
-    assert_eq!(W::int_to_vec(&W::bool_to_int(m.clone())), vec![0, 1, 0, 0, 1, 1]);
     assert_eq!(
-        W::float_to_vec(&W::int_to_float(i)),
-        vec![7.0, -7.0, 5.0]
+        W::int_to_vec(&W::bool_to_int(m.clone())),
+        vec![0, 1, 0, 0, 1, 1]
     );
-    assert_eq!(W::bool_to_vec(&W::bool_not(m)), vec![true, false, true, true, false, false]);
+    assert_eq!(W::float_to_vec(&W::int_to_float(i)), vec![7.0, -7.0, 5.0]);
+    assert_eq!(
+        W::bool_to_vec(&W::bool_not(m)),
+        vec![true, false, true, true, false, false]
+    );
 }
 
 #[test]
@@ -343,7 +415,11 @@ fn buffer_pool_reuses_freed_buffers() {
     assert_eq!(ptr_backend_wgpu::pool_created(bytes), 1);
     drop(x);
     let y = W::float_full(&[n], 2.0, &D);
-    assert_eq!(ptr_backend_wgpu::pool_created(bytes), 1, "freed buffer was reused");
+    assert_eq!(
+        ptr_backend_wgpu::pool_created(bytes),
+        1,
+        "freed buffer was reused"
+    );
     assert_eq!(W::float_to_vec(&y)[n - 1], 2.0);
 }
 

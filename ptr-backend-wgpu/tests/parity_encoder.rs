@@ -33,7 +33,9 @@ fn run<I: Backend<FloatElem = f32>>(p: &HostParams, dev: &I::Device) -> (Vec<f32
     let grads = loss(&y, &t).backward();
     let mut gs = vec![t.x.grad(&grads).expect("grad of x").to_vec_f32()];
     for (w, name) in t.w.iter().zip(WEIGHT_NAMES) {
-        let g = w.grad(&grads).unwrap_or_else(|| panic!("no grad of {name}"));
+        let g = w
+            .grad(&grads)
+            .unwrap_or_else(|| panic!("no grad of {name}"));
         gs.push(g.to_vec_f32());
     }
     (y.to_vec_f32(), gs)

@@ -229,7 +229,13 @@ pub(crate) fn layer_norm(
     let d = *x.shape.last().expect("layer_norm: rank-0 input");
     for (name, p) in [("gamma", gamma), ("beta", beta)] {
         if let Some(p) = p {
-            assert_eq!(p.numel(), d, "layer_norm: {name} {:?} for x {:?}", p.shape, x.shape);
+            assert_eq!(
+                p.numel(),
+                d,
+                "layer_norm: {name} {:?} for x {:?}",
+                p.shape,
+                x.shape
+            );
         }
     }
     let c = ctx();
@@ -338,9 +344,7 @@ pub(crate) fn layer_norm_backward(
     }
     match gamma {
         Some(gm) => {
-            let col_sum = |t: GpuTensor| {
-                sum_dim(&t.reshaped(&[rows, d]), 0).reshaped(&gm.shape)
-            };
+            let col_sum = |t: GpuTensor| sum_dim(&t.reshaped(&[rows, d]), 0).reshaped(&gm.shape);
             let dgamma = col_sum(gxh);
             let dbeta = col_sum(g.clone());
             (dx, Some(dgamma), Some(dbeta))

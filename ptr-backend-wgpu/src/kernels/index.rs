@@ -46,7 +46,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     )
 }
 
-fn launch_select(key: &str, sel: &str, x: &GpuTensor, dim: usize, idx: &GpuTensor, out_shape: &[usize]) -> GpuTensor {
+fn launch_select(
+    key: &str,
+    sel: &str,
+    x: &GpuTensor,
+    dim: usize,
+    idx: &GpuTensor,
+    out_shape: &[usize],
+) -> GpuTensor {
     let c = ctx();
     let out = GpuTensor::empty(c, out_shape, x.dtype);
     let n = out.numel();
@@ -57,7 +64,13 @@ fn launch_select(key: &str, sel: &str, x: &GpuTensor, dim: usize, idx: &GpuTenso
     info.extend(words(out_shape));
     info.extend(words(&strides(&x.shape)));
     let k = c.kernel(key, 3, 1, || select_source(sel));
-    c.launch(&k, &info, &[x.raw(), idx.raw()], &[out.raw()], grid1d(n.div_ceil(WG)));
+    c.launch(
+        &k,
+        &info,
+        &[x.raw(), idx.raw()],
+        &[out.raw()],
+        grid1d(n.div_ceil(WG)),
+    );
     out
 }
 
@@ -142,7 +155,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 }
 
 #[track_caller]
-pub(crate) fn scatter_add(x: &GpuTensor, dim: usize, idx: &GpuTensor, src: &GpuTensor) -> GpuTensor {
+pub(crate) fn scatter_add(
+    x: &GpuTensor,
+    dim: usize,
+    idx: &GpuTensor,
+    src: &GpuTensor,
+) -> GpuTensor {
     let r = x.shape.len();
     assert!(
         dim < r && idx.shape.len() == r && idx.shape == src.shape,

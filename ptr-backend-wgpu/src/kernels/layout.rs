@@ -57,20 +57,13 @@ fn strided_copy(
     info.extend(words(src_str));
     info.extend(words(dst_str));
     let k = c.kernel("strided_copy", 2, 1, source);
-    c.launch_with(
-        &k,
-        &info,
-        &[src],
-        &[dst],
-        grid1d(n.div_ceil(WG)),
-        |enc| {
-            if let Some((init, bytes)) = pre_copy {
-                if bytes > 0 {
-                    enc.copy_buffer_to_buffer(init, 0, dst, 0, bytes);
-                }
+    c.launch_with(&k, &info, &[src], &[dst], grid1d(n.div_ceil(WG)), |enc| {
+        if let Some((init, bytes)) = pre_copy {
+            if bytes > 0 {
+                enc.copy_buffer_to_buffer(init, 0, dst, 0, bytes);
             }
-        },
-    );
+        }
+    });
 }
 
 /// A contiguous copy of `x` viewed through `shape`, `str` and `off` (words).
@@ -78,7 +71,16 @@ pub(crate) fn view_copy(x: &GpuTensor, shape: &[usize], str: &[usize], off: usiz
     let c = ctx();
     let out = GpuTensor::empty(c, shape, x.dtype);
     if out.numel() > 0 {
-        strided_copy(x.raw(), off, str, out.raw(), 0, &strides(shape), shape, None);
+        strided_copy(
+            x.raw(),
+            off,
+            str,
+            out.raw(),
+            0,
+            &strides(shape),
+            shape,
+            None,
+        );
     }
     out
 }
@@ -86,7 +88,12 @@ pub(crate) fn view_copy(x: &GpuTensor, shape: &[usize], str: &[usize], off: usiz
 #[track_caller]
 pub(crate) fn permute(x: GpuTensor, perm: &[usize]) -> GpuTensor {
     let r = x.shape.len();
-    assert_eq!(perm.len(), r, "permute: perm {perm:?} for shape {:?}", x.shape);
+    assert_eq!(
+        perm.len(),
+        r,
+        "permute: perm {perm:?} for shape {:?}",
+        x.shape
+    );
     let mut seen = vec![false; r];
     for &p in perm {
         assert!(p < r && !seen[p], "permute: {perm:?} is not a permutation");
@@ -103,7 +110,11 @@ pub(crate) fn permute(x: GpuTensor, perm: &[usize]) -> GpuTensor {
 
 #[track_caller]
 fn check_ranges(op: &str, shape: &[usize], ranges: &[Range<usize>]) {
-    assert_eq!(ranges.len(), shape.len(), "{op}: {ranges:?} for shape {shape:?}");
+    assert_eq!(
+        ranges.len(),
+        shape.len(),
+        "{op}: {ranges:?} for shape {shape:?}"
+    );
     for (r, &s) in ranges.iter().zip(shape) {
         assert!(
             r.start <= r.end && r.end <= s,
@@ -115,7 +126,11 @@ fn check_ranges(op: &str, shape: &[usize], ranges: &[Range<usize>]) {
 #[track_caller]
 pub(crate) fn slice(x: GpuTensor, ranges: &[Range<usize>]) -> GpuTensor {
     check_ranges("slice", &x.shape, ranges);
-    if ranges.iter().zip(&x.shape).all(|(r, &s)| r.start == 0 && r.end == s) {
+    if ranges
+        .iter()
+        .zip(&x.shape)
+        .all(|(r, &s)| r.start == 0 && r.end == s)
+    {
         return x;
     }
     let st = strides(&x.shape);
@@ -165,7 +180,11 @@ pub(crate) fn cat(xs: Vec<GpuTensor>, dim: usize) -> GpuTensor {
     for x in &xs {
         assert!(
             x.shape.len() == first.len()
-                && x.shape.iter().zip(&first).enumerate().all(|(d, (a, b))| d == dim || a == b),
+                && x.shape
+                    .iter()
+                    .zip(&first)
+                    .enumerate()
+                    .all(|(d, (a, b))| d == dim || a == b),
             "cat: shape {:?} does not match {first:?} outside dim {dim}",
             x.shape
         );

@@ -217,6 +217,12 @@ pub(crate) fn cumsum(x: &GpuTensor, dim: usize) -> GpuTensor {
     let ty = wgsl_ty(x.dtype);
     let k = c.kernel(&format!("cumsum:{ty}"), 2, 1, || cumsum_source(ty));
     let info: Vec<u32> = words(&[lines, n, inner]).collect();
-    c.launch(&k, &info, &[x.raw()], &[out.raw()], grid1d(lines.div_ceil(WG)));
+    c.launch(
+        &k,
+        &info,
+        &[x.raw()],
+        &[out.raw()],
+        grid1d(lines.div_ceil(WG)),
+    );
     out
 }

@@ -38,7 +38,11 @@ pub const WEIGHT_NAMES: [&str; 16] = [
 pub fn host_params(dims: Dims, seed: u64) -> HostParams {
     let Dims { b, n, d, ff, .. } = dims;
     let mut r = StdRng::seed_from_u64(seed);
-    let mut v = |len: usize, s: f32| (0..len).map(|_| r.random_range(-s..s)).collect::<Vec<f32>>();
+    let mut v = |len: usize, s: f32| {
+        (0..len)
+            .map(|_| r.random_range(-s..s))
+            .collect::<Vec<f32>>()
+    };
     let ws = 1.0 / (d as f32).sqrt();
     let wf = 1.0 / (ff as f32).sqrt();
     let mut mats = Vec::new();
@@ -81,8 +85,7 @@ pub fn inputs<B: Backend>(p: &HostParams, dev: &B::Device) -> Inputs<B> {
     let Dims { b, n, d, .. } = p.dims;
     Inputs {
         x: Tensor::from_vec(p.x.clone(), [b * n, d], dev),
-        w: p
-            .mats
+        w: p.mats
             .iter()
             .map(|(m, s)| Tensor::from_vec(m.clone(), *s, dev))
             .collect(),
