@@ -50,7 +50,7 @@ pub(crate) fn scalar(op: ScalarOp) -> &'static str {
 fn cmp_sym(op: CmpOp) -> &'static str {
     match op {
         CmpOp::Eq => "==",
-        CmpOp::Ne => "!=",
+        CmpOp::Ne => unreachable!("Ne is written as a negated Eq"),
         CmpOp::Lt => "<",
         CmpOp::Le => "<=",
         CmpOp::Gt => ">",
@@ -59,7 +59,12 @@ fn cmp_sym(op: CmpOp) -> &'static str {
 }
 
 /// Comparison of `conv(a)` with `conv(rhs)` (`conv` is `f` or `i`, `rhs` is `b` or `s0`).
+/// `Ne` is written `!(x == y)`: WGSL's float `!=` lowers to an ordered compare (false for NaN),
+/// while Rust's `!=` is true for NaN.
 pub(crate) fn cmp(op: CmpOp, conv: &str, rhs: &str) -> String {
+    if op == CmpOp::Ne {
+        return format!("bu(!({conv}(a) == {conv}({rhs})))");
+    }
     format!("bu({conv}(a) {} {conv}({rhs}))", cmp_sym(op))
 }
 

@@ -23,7 +23,9 @@ fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
 fn close(what: &str, got: &[f32], want: &[f64], atol: f64, rtol: f64) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
-        let ok = (g as f64 - w).abs() <= atol + rtol * w.abs() || (g.is_nan() && w.is_nan());
+        let ok = g as f64 == w
+            || (g as f64 - w).abs() <= atol + rtol * w.abs()
+            || (g.is_nan() && w.is_nan());
         assert!(ok, "{what}[{i}]: got {g}, want {w}");
     }
 }
@@ -344,7 +346,8 @@ fn elementwise_broadcast_casts_and_ints() {
     let got = W::float_to_vec(&W::float_binary(a.clone(), b.clone(), BinaryOp::Pow));
     close("pow", &got, &want, 1e-6, 1e-6);
     for op in UnaryOp::ALL {
-        let xs = [-2.5f32, -0.7, -1e-4, 0.0, 0.3, 0.5, 1.5, 2.5];
+        // No exact 0.0: the core's `erf_f64(0.0)` reference does not terminate (reported).
+        let xs = [-2.5f32, -0.7, -1e-4, 1e-3, 0.3, 0.5, 1.5, 2.5];
         let x = W::float_from_vec(xs.to_vec(), &[8], &D);
         let got = W::float_to_vec(&W::float_unary(x, op));
         let want: Vec<f64> = xs.iter().map(|&v| op.apply_f64(v as f64)).collect();

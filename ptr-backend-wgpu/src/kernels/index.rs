@@ -210,7 +210,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var rank = 0u;
     for (var j = 0u; j < n; j++) {{
         let w = x[base + j * inner];
-        let bef = select(w < v, w > v, desc) || (w == v && j < jj);
+        let bef = select((w < v), (w > v), desc) || (w == v && j < jj);
         if (bef) {{ rank++; }}
     }}
     vals[base + rank * inner] = v;
