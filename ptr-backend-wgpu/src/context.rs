@@ -2,8 +2,11 @@
 //! cache keyed by kernel name + parameters, and the one launch path every kernel goes through
 //! (per-op info buffer, bind group, dispatch, submit). DESIGN.md section 4.
 //!
-//! Every op is submitted on its own. That keeps `queue.write_buffer` (used for the info buffers and
-//! uploads) trivially ordered with the pooled buffers it writes into, at the cost of one submit per op.
+//! Ops are recorded into one pending command encoder and submitted in batches (every
+//! `MAX_BATCH` ops, and before any read-back or `sync`). `queue.write_buffer` (info buffers,
+//! uploads) lands at the start of the next submit, i.e. before the pending ops: that is safe because
+//! the pending batch holds every buffer it binds, so none of them can return to the pool and be
+//! handed to an upload until the batch is submitted.
 
 use crate::pool::{BufferPool, PooledBuffer};
 use std::collections::HashMap;
@@ -30,8 +33,20 @@ pub(crate) struct Kernel {
     pub n_rw: usize,
 }
 
+/// Ops recorded but not yet submitted, and the buffers they use.
+#[derive(Default)]
+struct Pending {
+    enc: Option<wgpu::CommandEncoder>,
+    keep: Vec<Arc<PooledBuffer>>,
+    ops: usize,
+}
+
+/// Ops per submit: enough to amortise the submit cost, few enough to keep the GPU fed early.
+const MAX_BATCH: usize = 64;
+
 /// Device, queue, adapter description, pipeline cache and buffer pool.
 pub(crate) struct Ctx {
+    pending: Mutex<Pending>,
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter: wgpu::AdapterInfo,
@@ -83,6 +98,7 @@ async fn init() -> Result<Ctx, WgpuError> {
             reason: e.to_string(),
         })?;
     Ok(Ctx {
+        pending: Mutex::new(Pending::default()),
         device,
         queue,
         adapter: info,
@@ -176,14 +192,14 @@ impl Ctx {
         b
     }
 
-    /// Runs `kernel` over `groups` workgroups with the info words `info`, read-only `inputs` and
-    /// read-write `outputs`, and submits it.
+    /// Records `kernel` over `groups` workgroups with the info words `info`, read-only `inputs`
+    /// and read-write `outputs`.
     pub fn launch(
         self: &Arc<Self>,
         kernel: &Kernel,
         info: &[u32],
-        inputs: &[&wgpu::Buffer],
-        outputs: &[&wgpu::Buffer],
+        inputs: &[&Arc<PooledBuffer>],
+        outputs: &[&Arc<PooledBuffer>],
         groups: [u32; 3],
     ) {
         self.launch_with(kernel, info, inputs, outputs, groups, |_| {});
@@ -194,8 +210,8 @@ impl Ctx {
         self: &Arc<Self>,
         kernel: &Kernel,
         info: &[u32],
-        inputs: &[&wgpu::Buffer],
-        outputs: &[&wgpu::Buffer],
+        inputs: &[&Arc<PooledBuffer>],
+        outputs: &[&Arc<PooledBuffer>],
         groups: [u32; 3],
         pre: impl FnOnce(&mut wgpu::CommandEncoder),
     ) {
@@ -209,7 +225,7 @@ impl Ctx {
         for (i, b) in inputs.iter().chain(outputs.iter()).enumerate() {
             entries.push(wgpu::BindGroupEntry {
                 binding: i as u32 + 1,
-                resource: b.as_entire_binding(),
+                resource: b.raw().as_entire_binding(),
             });
         }
         let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -217,33 +233,61 @@ impl Ctx {
             layout: &kernel.layout,
             entries: &entries,
         });
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        pre(&mut enc);
-        if groups.iter().all(|&g| g > 0) {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
-            pass.set_pipeline(&kernel.pipeline);
-            pass.set_bind_group(0, &bg, &[]);
-            pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
-        }
-        self.queue.submit([enc.finish()]);
+        let mut keep: Vec<Arc<PooledBuffer>> = vec![info_buf];
+        keep.extend(inputs.iter().chain(outputs.iter()).map(|b| Arc::clone(b)));
+        self.record(keep, |enc| {
+            pre(enc);
+            if groups.iter().all(|&g| g > 0) {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
+                pass.set_pipeline(&kernel.pipeline);
+                pass.set_bind_group(0, &bg, &[]);
+                pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+            }
+        });
     }
 
-    /// Copies `bytes` bytes of `src` into `dst` (both from offset 0) and submits.
-    pub fn copy(&self, src: &wgpu::Buffer, dst: &wgpu::Buffer, bytes: u64) {
+    /// Records commands into the pending batch, keeping `keep` alive until it is submitted.
+    fn record(&self, keep: Vec<Arc<PooledBuffer>>, f: impl FnOnce(&mut wgpu::CommandEncoder)) {
+        let mut p = self.pending.lock().expect("pending batch poisoned");
+        let enc = p.enc.get_or_insert_with(|| {
+            self.device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None })
+        });
+        f(enc);
+        p.keep.extend(keep);
+        p.ops += 1;
+        if p.ops >= MAX_BATCH {
+            self.submit(&mut p);
+        }
+    }
+
+    fn submit(&self, p: &mut Pending) {
+        if let Some(enc) = p.enc.take() {
+            self.queue.submit([enc.finish()]);
+        }
+        // Safe to recycle now: later uploads are ordered after this submit.
+        p.keep.clear();
+        p.ops = 0;
+    }
+
+    /// Submits the pending batch.
+    pub fn flush(&self) {
+        let mut p = self.pending.lock().expect("pending batch poisoned");
+        self.submit(&mut p);
+    }
+
+    /// Records a copy of the first `bytes` bytes of `src` into `dst`.
+    pub fn copy(&self, src: &Arc<PooledBuffer>, dst: &Arc<PooledBuffer>, bytes: u64) {
         if bytes == 0 {
             return;
         }
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        enc.copy_buffer_to_buffer(src, 0, dst, 0, bytes);
-        self.queue.submit([enc.finish()]);
+        self.record(vec![src.clone(), dst.clone()], |enc| {
+            enc.copy_buffer_to_buffer(src.raw(), 0, dst.raw(), 0, bytes);
+        });
     }
 
-    /// Reads the first `words` 32-bit words of `src` back to the host (blocks).
-    pub fn read(&self, src: &wgpu::Buffer, words: usize) -> Vec<u32> {
+    /// Reads the first `words` 32-bit words of `src` back to the host (submits and blocks).
+    pub fn read(&self, src: &Arc<PooledBuffer>, words: usize) -> Vec<u32> {
         if words == 0 {
             return Vec::new();
         }
@@ -254,16 +298,15 @@ impl Ctx {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-        enc.copy_buffer_to_buffer(src, 0, &staging, 0, bytes);
-        self.queue.submit([enc.finish()]);
+        self.record(vec![src.clone()], |enc| {
+            enc.copy_buffer_to_buffer(src.raw(), 0, &staging, 0, bytes);
+        });
+        self.flush();
         let (tx, rx) = std::sync::mpsc::channel();
         staging.map_async(wgpu::MapMode::Read, .., move |r| {
             let _ = tx.send(r);
         });
-        self.wait();
+        self.poll_wait();
         rx.recv()
             .expect("ptr-backend-wgpu: map callback dropped")
             .expect("ptr-backend-wgpu: mapping the read-back buffer failed");
@@ -277,8 +320,13 @@ impl Ctx {
         out
     }
 
-    /// Blocks until all submitted work is done.
+    /// Submits pending work and blocks until all of it is done.
     pub fn wait(&self) {
+        self.flush();
+        self.poll_wait();
+    }
+
+    fn poll_wait(&self) {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .expect("ptr-backend-wgpu: device poll failed");

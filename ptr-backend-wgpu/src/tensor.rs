@@ -38,8 +38,8 @@ impl GpuTensor {
         self.dtype
     }
 
-    pub(crate) fn raw(&self) -> &wgpu::Buffer {
-        self.buf.raw()
+    pub(crate) fn buf(&self) -> &Arc<PooledBuffer> {
+        &self.buf
     }
 
     /// An uninitialised tensor of `shape`.
@@ -71,7 +71,7 @@ impl GpuTensor {
 
     /// Raw words read back (blocks until the GPU is done).
     pub(crate) fn words(&self) -> Vec<u32> {
-        ctx().read(self.raw(), self.numel())
+        ctx().read(&self.buf, self.numel())
     }
 
     /// The same buffer viewed with another shape of equal size.

@@ -346,8 +346,7 @@ fn elementwise_broadcast_casts_and_ints() {
     let got = W::float_to_vec(&W::float_binary(a.clone(), b.clone(), BinaryOp::Pow));
     close("pow", &got, &want, 1e-6, 1e-6);
     for op in UnaryOp::ALL {
-        // No exact 0.0: the core's `erf_f64(0.0)` reference does not terminate (reported).
-        let xs = [-2.5f32, -0.7, -1e-4, 1e-3, 0.3, 0.5, 1.5, 2.5];
+        let xs = [-2.5f32, -0.7, -1e-4, 0.0, 0.3, 0.5, 1.5, 2.5];
         let x = W::float_from_vec(xs.to_vec(), &[8], &D);
         let got = W::float_to_vec(&W::float_unary(x, op));
         let want: Vec<f64> = xs.iter().map(|&v| op.apply_f64(v as f64)).collect();
@@ -417,6 +416,8 @@ fn buffer_pool_reuses_freed_buffers() {
     let x = W::float_full(&[n], 1.0, &D);
     assert_eq!(ptr_backend_wgpu::pool_created(bytes), 1);
     drop(x);
+    // Buffers return to the pool once the batch that used them is submitted.
+    W::sync(&D);
     let y = W::float_full(&[n], 2.0, &D);
     assert_eq!(
         ptr_backend_wgpu::pool_created(bytes),

@@ -6,7 +6,9 @@
 
 use super::{words, PRELUDE};
 use crate::context::{ctx, grid1d};
+use crate::pool::PooledBuffer;
 use crate::tensor::{broadcast_strides, DType, GpuTensor};
+use std::sync::Arc;
 
 const WG: usize = 256;
 
@@ -91,8 +93,8 @@ pub(crate) fn map(
     let arity = inputs.len();
     let key = format!("ew{arity}:{expr}");
     let k = c.kernel(&key, arity + 1, 1, || source(arity, expr));
-    let bufs: Vec<&wgpu::Buffer> = inputs.iter().map(|t| t.raw()).collect();
-    c.launch(&k, &info, &bufs, &[out.raw()], grid1d(n.div_ceil(WG)));
+    let bufs: Vec<&Arc<PooledBuffer>> = inputs.iter().map(|t| t.buf()).collect();
+    c.launch(&k, &info, &bufs, &[out.buf()], grid1d(n.div_ceil(WG)));
     out
 }
 

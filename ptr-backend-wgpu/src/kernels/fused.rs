@@ -115,9 +115,9 @@ fn launch_rows(
     }
     let k = c.kernel(key, 2 + extra_in.len(), 1, src);
     let info: Vec<u32> = words(&[rows, n, inner]).collect();
-    let mut ins = vec![x.raw()];
-    ins.extend(extra_in.iter().map(|t| t.raw()));
-    c.launch(&k, &info, &ins, &[out.raw()], grid1d(rows));
+    let mut ins = vec![x.buf()];
+    ins.extend(extra_in.iter().map(|t| t.buf()));
+    c.launch(&k, &info, &ins, &[out.buf()], grid1d(rows));
     out
 }
 
@@ -251,9 +251,9 @@ pub(crate) fn layer_norm(
         beta.is_some() as u32,
         (eps as f32).to_bits(),
     ]);
-    let gb = gamma.unwrap_or(x).raw();
-    let bb = beta.unwrap_or(x).raw();
-    c.launch(&k, &info, &[x.raw(), gb, bb], &[out.raw()], grid1d(rows));
+    let gb = gamma.unwrap_or(x).buf();
+    let bb = beta.unwrap_or(x).buf();
+    c.launch(&k, &info, &[x.buf(), gb, bb], &[out.buf()], grid1d(rows));
     out
 }
 
@@ -333,12 +333,12 @@ pub(crate) fn layer_norm_backward(
         let k = c.kernel("layer_norm_backward", 4, 2, ln_bwd_source);
         let mut info: Vec<u32> = words(&[rows, d]).collect();
         info.extend([gamma.is_some() as u32, 0, (eps as f32).to_bits()]);
-        let gb = gamma.unwrap_or(x).raw();
+        let gb = gamma.unwrap_or(x).buf();
         c.launch(
             &k,
             &info,
-            &[x.raw(), gb, g.raw()],
-            &[dx.raw(), gxh.raw()],
+            &[x.buf(), gb, g.buf()],
+            &[dx.buf(), gxh.buf()],
             grid1d(rows),
         );
     }

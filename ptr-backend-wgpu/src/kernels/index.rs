@@ -67,8 +67,8 @@ fn launch_select(
     c.launch(
         &k,
         &info,
-        &[x.raw(), idx.raw()],
-        &[out.raw()],
+        &[x.buf(), idx.buf()],
+        &[out.buf()],
         grid1d(n.div_ceil(WG)),
     );
     out
@@ -183,8 +183,8 @@ pub(crate) fn scatter_add(
     c.launch(
         &k,
         &info,
-        &[x.raw(), idx.raw(), src.raw()],
-        &[out.raw()],
+        &[x.buf(), idx.buf(), src.buf()],
+        &[out.buf()],
         grid1d(n.div_ceil(WG)),
     );
     out
@@ -236,8 +236,8 @@ pub(crate) fn sort(x: &GpuTensor, dim: usize, descending: bool) -> (GpuTensor, G
     c.launch(
         &k,
         &info,
-        &[x.raw()],
-        &[vals.raw(), idxs.raw()],
+        &[x.buf()],
+        &[vals.buf(), idxs.buf()],
         grid1d(total.div_ceil(WG)),
     );
     (vals, idxs)

@@ -4,8 +4,10 @@
 
 use super::{words, PRELUDE};
 use crate::context::{ctx, grid1d};
+use crate::pool::PooledBuffer;
 use crate::tensor::{strides, GpuTensor};
 use std::ops::Range;
+use std::sync::Arc;
 
 const WG: usize = 256;
 
@@ -41,14 +43,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 /// Copies the region `shape` of `src` (offset/strides in words) into `dst` (offset/strides);
 /// `pre_copy` first copies that many bytes of `src_init` into `dst` (for slice-assign).
 fn strided_copy(
-    src: &wgpu::Buffer,
+    src: &Arc<PooledBuffer>,
     src_off: usize,
     src_str: &[usize],
-    dst: &wgpu::Buffer,
+    dst: &Arc<PooledBuffer>,
     dst_off: usize,
     dst_str: &[usize],
     shape: &[usize],
-    pre_copy: Option<(&wgpu::Buffer, u64)>,
+    pre_copy: Option<(&Arc<PooledBuffer>, u64)>,
 ) {
     let c = ctx();
     let n: usize = shape.iter().product();
@@ -60,7 +62,7 @@ fn strided_copy(
     c.launch_with(&k, &info, &[src], &[dst], grid1d(n.div_ceil(WG)), |enc| {
         if let Some((init, bytes)) = pre_copy {
             if bytes > 0 {
-                enc.copy_buffer_to_buffer(init, 0, dst, 0, bytes);
+                enc.copy_buffer_to_buffer(init.raw(), 0, dst.raw(), 0, bytes);
             }
         }
     });
@@ -72,10 +74,10 @@ pub(crate) fn view_copy(x: &GpuTensor, shape: &[usize], str: &[usize], off: usiz
     let out = GpuTensor::empty(c, shape, x.dtype);
     if out.numel() > 0 {
         strided_copy(
-            x.raw(),
+            x.buf(),
             off,
             str,
-            out.raw(),
+            out.buf(),
             0,
             &strides(shape),
             shape,
@@ -154,18 +156,18 @@ pub(crate) fn slice_assign(x: GpuTensor, ranges: &[Range<usize>], v: GpuTensor) 
     let st = strides(&x.shape);
     let off: usize = ranges.iter().zip(&st).map(|(r, s)| r.start * s).sum();
     if v.numel() == 0 {
-        c.copy(x.raw(), out.raw(), bytes);
+        c.copy(x.buf(), out.buf(), bytes);
         return out;
     }
     strided_copy(
-        v.raw(),
+        v.buf(),
         0,
         &strides(&region),
-        out.raw(),
+        out.buf(),
         off,
         &st,
         &region,
-        Some((x.raw(), bytes)),
+        Some((x.buf(), bytes)),
     );
     out
 }
@@ -200,10 +202,10 @@ pub(crate) fn cat(xs: Vec<GpuTensor>, dim: usize) -> GpuTensor {
     for x in &xs {
         if x.numel() > 0 {
             strided_copy(
-                x.raw(),
+                x.buf(),
                 0,
                 &strides(&x.shape),
-                out.raw(),
+                out.buf(),
                 at * ost[dim],
                 &ost,
                 &x.shape,

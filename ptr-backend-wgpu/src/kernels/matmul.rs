@@ -160,6 +160,6 @@ pub(crate) fn matmul(a: &GpuTensor, b: &GpuTensor, trans_a: bool, trans_b: bool)
         "matmul: output {m}x{n} too large for one dispatch"
     );
     let groups = [gx as u32, gy as u32, nbatch.min(65535) as u32];
-    c.launch(&kern, &info, &[a.raw(), b.raw()], &[out.raw()], groups);
+    c.launch(&kern, &info, &[a.buf(), b.buf()], &[out.buf()], groups);
     out
 }

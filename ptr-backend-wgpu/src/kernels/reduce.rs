@@ -102,7 +102,7 @@ pub(crate) fn sum_dim(x: &GpuTensor, dim: usize) -> GpuTensor {
     let k = c.kernel(&key, 2, 1, || sum_source(ty, short));
     let groups = if short { outputs.div_ceil(WG) } else { outputs };
     let info: Vec<u32> = words(&[outputs, n, inner]).collect();
-    c.launch(&k, &info, &[x.raw()], &[out.raw()], grid1d(groups));
+    c.launch(&k, &info, &[x.buf()], &[out.buf()], grid1d(groups));
     out
 }
 
@@ -175,8 +175,8 @@ pub(crate) fn max_dim(x: &GpuTensor, dim: usize) -> (GpuTensor, GpuTensor) {
     c.launch(
         &k,
         &info,
-        &[x.raw()],
-        &[vals.raw(), idxs.raw()],
+        &[x.buf()],
+        &[vals.buf(), idxs.buf()],
         grid1d(outputs),
     );
     (vals, idxs)
@@ -220,8 +220,8 @@ pub(crate) fn cumsum(x: &GpuTensor, dim: usize) -> GpuTensor {
     c.launch(
         &k,
         &info,
-        &[x.raw()],
-        &[out.raw()],
+        &[x.buf()],
+        &[out.buf()],
         grid1d(lines.div_ceil(WG)),
     );
     out
