@@ -61,7 +61,7 @@ fn post_norm_encoder_layer_forward_backward_matches_cpu() {
     }
     let p = host_params(DIMS, 42);
     let (y_gpu, g_gpu) = run::<WgpuBackend>(&p, &WgpuDevice);
-    let (y_cpu, g_cpu) = run::<CpuBackend<f32>>(&p, &CpuDevice::default());
+    let (y_cpu, g_cpu) = run::<CpuBackend<f32>>(&p, &CpuDevice);
     assert_close("output", &y_gpu, &y_cpu);
     assert_close("grad x", &g_gpu[0], &g_cpu[0]);
     for (i, name) in WEIGHT_NAMES.iter().enumerate() {

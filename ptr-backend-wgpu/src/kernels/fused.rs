@@ -240,7 +240,7 @@ pub(crate) fn layer_norm(
     }
     let c = ctx();
     let out = GpuTensor::empty(c, &x.shape, DType::F32);
-    let rows = if d == 0 { 0 } else { x.numel() / d };
+    let rows = x.numel().checked_div(d).unwrap_or(0);
     if rows == 0 {
         return out;
     }
@@ -328,7 +328,7 @@ pub(crate) fn layer_norm_backward(
     let c = ctx();
     let dx = GpuTensor::empty(c, &x.shape, DType::F32);
     let gxh = GpuTensor::empty(c, &x.shape, DType::F32);
-    let rows = if d == 0 { 0 } else { x.numel() / d };
+    let rows = x.numel().checked_div(d).unwrap_or(0);
     if rows > 0 {
         let k = c.kernel("layer_norm_backward", 4, 2, ln_bwd_source);
         let mut info: Vec<u32> = words(&[rows, d]).collect();
