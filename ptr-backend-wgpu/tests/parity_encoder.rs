@@ -45,6 +45,11 @@ fn run<I: Backend<FloatElem = f32>>(p: &HostParams, dev: &I::Device) -> (Vec<f32
 fn assert_close(what: &str, got: &[f32], want: &[f32]) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     let scale = want.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+    let max_diff = got
+        .iter()
+        .zip(want)
+        .fold(0.0f32, |m, (g, w)| m.max((g - w).abs()));
+    eprintln!("{what}: max |wgpu - cpu| = {max_diff:.3e} (max |cpu| = {scale:.3e})");
     for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
         let tol = 2e-4 * scale + 2e-3 * w.abs();
         assert!(

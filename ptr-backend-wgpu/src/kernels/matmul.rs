@@ -46,8 +46,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             a_off += co * info[9u + brank + du];
             b_off += co * info[9u + 2u * brank + du];
         }}
-        var acc: array<f32, 16>;
-        for (var t = 0u; t < 16u; t++) {{ acc[t] = 0.0; }}
+        // One vec4 accumulator per output row of the thread's 4x4 block (registers, no
+        // dynamically indexed private array).
+        var acc0 = vec4<f32>(0.0);
+        var acc1 = vec4<f32>(0.0);
+        var acc2 = vec4<f32>(0.0);
+        var acc3 = vec4<f32>(0.0);
         for (var k0 = 0u; k0 < K; k0 += 16u) {{
             for (var l = 0u; l < 4u; l++) {{
                 let e = lid + l * 256u;
@@ -74,21 +78,21 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
                                    As[kk * 64u + ty * 4u + 2u], As[kk * 64u + ty * 4u + 3u]);
                 let b4 = vec4<f32>(Bs[kk * 64u + tx * 4u], Bs[kk * 64u + tx * 4u + 1u],
                                    Bs[kk * 64u + tx * 4u + 2u], Bs[kk * 64u + tx * 4u + 3u]);
-                for (var i = 0u; i < 4u; i++) {{
-                    acc[i * 4u] += a4[i] * b4.x;
-                    acc[i * 4u + 1u] += a4[i] * b4.y;
-                    acc[i * 4u + 2u] += a4[i] * b4.z;
-                    acc[i * 4u + 3u] += a4[i] * b4.w;
-                }}
+                acc0 += a4.x * b4;
+                acc1 += a4.y * b4;
+                acc2 += a4.z * b4;
+                acc3 += a4.w * b4;
             }}
             workgroupBarrier();
         }}
         let o_off = bz * M * N;
+        let rows = array<vec4<f32>, 4>(acc0, acc1, acc2, acc3);
         for (var i = 0u; i < 4u; i++) {{
             let r = row0 + ty * 4u + i;
+            let v = rows[i];
             for (var j = 0u; j < 4u; j++) {{
                 let cc = col0 + tx * 4u + j;
-                if (r < M && cc < N) {{ out[o_off + r * N + cc] = acc[i * 4u + j]; }}
+                if (r < M && cc < N) {{ out[o_off + r * N + cc] = v[j]; }}
             }}
         }}
     }}
