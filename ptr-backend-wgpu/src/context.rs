@@ -50,6 +50,8 @@ pub(crate) struct Ctx {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter: wgpu::AdapterInfo,
+    /// The device's `max_storage_buffer_binding_size`.
+    pub binding_limit: u64,
     kernels: Mutex<HashMap<String, Arc<Kernel>>>,
     pub pool: BufferPool,
 }
@@ -85,6 +87,7 @@ async fn init() -> Result<Ctx, WgpuError> {
     let info = adapter.get_info();
     // Ask for what the adapter offers: large storage buffers matter for big tensors.
     let limits = adapter.limits();
+    let binding_limit = limits.max_storage_buffer_binding_size;
     let (device, queue) = adapter
         .request_device(&wgpu::DeviceDescriptor {
             label: Some("ptr-backend-wgpu"),
@@ -102,6 +105,7 @@ async fn init() -> Result<Ctx, WgpuError> {
         device,
         queue,
         adapter: info,
+        binding_limit,
         kernels: Mutex::new(HashMap::new()),
         pool: BufferPool::default(),
     })

@@ -64,7 +64,7 @@ pub fn pool_stats() -> (usize, u64) {
 /// Buffers the pool ever created in the size class holding `bytes` (tests of buffer reuse).
 pub fn pool_created(bytes: u64) -> u64 {
     match context::try_ctx() {
-        Ok(c) => c.pool.created(bytes),
+        Ok(c) => c.pool.created(bytes, c.binding_limit),
         Err(_) => 0,
     }
 }

@@ -37,13 +37,20 @@ impl fmt::Debug for PooledBuffer {
     }
 }
 
-fn size_class(bytes: u64) -> u64 {
-    bytes.max(MIN_BYTES).next_power_of_two()
+/// Power-of-two class of `bytes`; past the binding limit (where a rounded-up buffer could not be
+/// bound) the exact size in 256-byte steps.
+fn size_class(bytes: u64, binding_limit: u64) -> u64 {
+    let class = bytes.max(MIN_BYTES).next_power_of_two();
+    if class > binding_limit {
+        bytes.max(MIN_BYTES).next_multiple_of(MIN_BYTES)
+    } else {
+        class
+    }
 }
 
 impl BufferPool {
     pub(crate) fn take(&self, ctx: &Arc<Ctx>, bytes: u64) -> PooledBuffer {
-        let class = size_class(bytes);
+        let class = size_class(bytes, ctx.binding_limit);
         let reused = {
             let mut classes = self.classes.lock().expect("buffer pool poisoned");
             let entry = classes.entry(class).or_default();
@@ -87,9 +94,11 @@ impl BufferPool {
     }
 
     /// Buffers ever created in the size class that holds `bytes`.
-    pub(crate) fn created(&self, bytes: u64) -> u64 {
+    pub(crate) fn created(&self, bytes: u64, binding_limit: u64) -> u64 {
         let classes = self.classes.lock().expect("buffer pool poisoned");
-        classes.get(&size_class(bytes)).map_or(0, |e| e.created)
+        classes
+            .get(&size_class(bytes, binding_limit))
+            .map_or(0, |e| e.created)
     }
 }
 
