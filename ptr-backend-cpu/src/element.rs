@@ -55,10 +55,40 @@ macro_rules! gemm_impl {
                 MatRef::from_row_major_slice(b, k, n)
             };
             let c = MatMut::from_row_major_slice_mut(dst, m, n);
-            let par = if par { Par::rayon(0) } else { Par::Seq };
-            matmul(c, Accum::Replace, a, b, 1.0, par);
+            let p = if par { Par::rayon(0) } else { Par::Seq };
+            matmul(c, Accum::Replace, a, b, 1.0, p);
+            clear_upper_state(par);
         }
     };
+}
+
+/// faer's AVX/AVX-512 kernels can return with the upper halves of the vector registers dirty
+/// (no `vzeroupper`). Code compiled for baseline x86-64 (legacy SSE encoding, as ours is) then
+/// pays a state-transition penalty on every vector instruction on that thread: measured here, a
+/// softmax over 32 M floats went from 0.4 s to 11 s after one parallel GEMM. Clearing the state on
+/// the threads that ran the GEMM (all rayon workers after a parallel one) costs microseconds.
+fn clear_upper_state(all_threads: bool) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx") {
+            if all_threads {
+                rayon::broadcast(|_| zeroupper_checked());
+            }
+            zeroupper_checked();
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = all_threads;
+}
+
+#[cfg(target_arch = "x86_64")]
+fn zeroupper_checked() {
+    #[target_feature(enable = "avx")]
+    unsafe fn zeroupper() {
+        std::arch::x86_64::_mm256_zeroupper();
+    }
+    // SAFETY: only called after `is_x86_feature_detected!("avx")` returned true.
+    unsafe { zeroupper() }
 }
 
 impl CpuFloat for f32 {

@@ -236,7 +236,9 @@ pub fn attention<B: Backend>(
     mask: AttnMask<B>,
     scale: f64,
 ) -> FloatPrim<B> {
-    let scores = scalar::<B>(B::float_matmul_t(q, k, false, true), scale, ScalarOp::Mul);
+    // Scaling q ([.., n_q, d]) instead of the scores ([.., n_q, n_k]) saves a pass over the
+    // largest tensor of the op, forward and backward.
+    let scores = B::float_matmul_t(scalar::<B>(q, scale, ScalarOp::Mul), k, false, true);
     let sshape = B::float_shape(&scores);
     let kp_to_mask = |kp: BoolPrim<B>| {
         let s = B::bool_shape(&kp);
