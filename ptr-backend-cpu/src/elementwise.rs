@@ -143,7 +143,7 @@ pub fn zip_same<T: Copy + Send + Sync + Default>(
 ) -> CpuTensor<T> {
     if a.shape == out_shape && b.shape == out_shape {
         if let Some(buf) = a.try_mut() {
-            zip_into(buf, b.data(), |x, y| f(x, y));
+            zip_into(buf, b.data(), &f);
             return a;
         }
         if let Some(buf) = b.try_mut() {

@@ -168,7 +168,7 @@ pub fn layer_norm<E: CpuFloat>(
                 v = v * g[j];
             }
             if let Some(b) = beta {
-                v = v + b[j];
+                v += b[j];
             }
             o[j] = v;
         }

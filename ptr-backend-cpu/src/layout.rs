@@ -30,7 +30,7 @@ pub fn slice<T: Elem>(x: CpuTensor<T>, ranges: &[Range<usize>]) -> CpuTensor<T> 
     }
     let st = strides(&x.shape);
     let base: usize = ranges.iter().zip(&st).map(|(r, s)| r.start * s).sum();
-    if shape.iter().any(|&s| s == 0) {
+    if shape.contains(&0) {
         return CpuTensor::new(Vec::new(), shape);
     }
     CpuTensor::new(gather_strided(x.data(), &shape, st, base), shape)
@@ -88,7 +88,7 @@ pub fn expand<T: Elem>(x: CpuTensor<T>, shape: &[usize]) -> CpuTensor<T> {
         return x;
     }
     let st = broadcast_strides(&x.shape, shape);
-    if shape.iter().any(|&s| s == 0) {
+    if shape.contains(&0) {
         return CpuTensor::new(Vec::new(), shape.to_vec());
     }
     CpuTensor::new(gather_strided(x.data(), shape, st, 0), shape.to_vec())

@@ -92,7 +92,7 @@ fn scalar() -> Rules {
 fn elementwise_misc() -> Rules {
     let mut all = Rules::new();
     let x = Input::values(&[6], vec![-1.2, -0.3, 0.2, 0.7, 1.1, 0.45]);
-    all.extend(check::<C>("clamp", &[x.clone()], &DEV, |x| {
+    all.extend(check::<C>("clamp", std::slice::from_ref(&x), &DEV, |x| {
         x[0].clamp(-0.5, 0.5)
     }));
     all.extend(check::<C>(
@@ -258,13 +258,21 @@ fn activations() -> Rules {
     let mut all = Rules::new();
     // Values away from 0 (the kink of relu and elu).
     let x = Input::values(&[8], vec![-2.1, -1.2, -0.4, -0.1, 0.15, 0.6, 1.3, 2.4]);
-    all.extend(check::<C>("tanh", &[x.clone()], &DEV, |x| x[0].tanh()));
-    all.extend(check::<C>("sigmoid", &[x.clone()], &DEV, |x| {
+    all.extend(check::<C>("tanh", std::slice::from_ref(&x), &DEV, |x| {
+        x[0].tanh()
+    }));
+    all.extend(check::<C>("sigmoid", std::slice::from_ref(&x), &DEV, |x| {
         x[0].sigmoid()
     }));
-    all.extend(check::<C>("relu", &[x.clone()], &DEV, |x| x[0].relu()));
-    all.extend(check::<C>("gelu", &[x.clone()], &DEV, |x| x[0].gelu()));
-    all.extend(check::<C>("elu", &[x.clone()], &DEV, |x| x[0].elu(0.7)));
+    all.extend(check::<C>("relu", std::slice::from_ref(&x), &DEV, |x| {
+        x[0].relu()
+    }));
+    all.extend(check::<C>("gelu", std::slice::from_ref(&x), &DEV, |x| {
+        x[0].gelu()
+    }));
+    all.extend(check::<C>("elu", std::slice::from_ref(&x), &DEV, |x| {
+        x[0].elu(0.7)
+    }));
     all.extend(check::<C>("softplus", &[x], &DEV, |x| x[0].softplus()));
     all
 }

@@ -182,7 +182,7 @@ pub(crate) fn infer_shape<const D2: usize>(
         1 => {
             let known: usize = s.iter().filter(|&&v| v != usize::MAX).product();
             let total: usize = from.iter().product();
-            if known == 0 || total % known != 0 {
+            if known == 0 || !total.is_multiple_of(known) {
                 panic!("{op}: cannot infer a dim reshaping {from:?} to {shape:?}");
             }
             s[unknown[0]] = total / known;

@@ -5,6 +5,9 @@
 //! per op on values of order one), over regular, empty, singleton and broadcast shapes. Composite
 //! overrides are also compared against the trait's default composites.
 
+// `x.slice(&[a..b])` (leading-dim ranges) is the intended API, not a mistaken Vec of a range.
+#![allow(clippy::single_range_in_vec_init)]
+
 use super::reference::{self as r, Host};
 use super::{assert_close, lcg_values, tolerance};
 use crate::backend::{AttnMask, Backend};
