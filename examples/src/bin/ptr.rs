@@ -27,6 +27,8 @@ subcommands! {
     Synth => synth, "Write synthetic WOMD TFRecord shards";
     SynthStats => synth_stats, "Print realism statistics (JSON) of Scenario shards matching a glob";
     Evaluate => evaluate, "WOMD motion metrics of a submission or a baseline (JSON)";
+    Cluster => cluster, "Intention points by k-means over GT endpoints, per type and vehicle command";
+    Visualize => visualize, "Draw a scenario (PNG or SVG) with map, agents and reachable lanes";
 }
 
 #[derive(Parser)]
