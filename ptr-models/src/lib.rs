@@ -1,6 +1,10 @@
 //! ptr-models: everything about motion — scenarios, features, layers, models, losses, metrics, training.
 
 pub mod features;
+pub mod layers;
+pub mod loss;
 pub mod metrics;
+pub mod models;
 pub mod scenario;
+pub mod train;
 pub mod viz;

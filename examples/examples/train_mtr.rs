@@ -1,0 +1,388 @@
+//! Trains MTR on the CPU and compares it with the constant-velocity baseline on held-out scenes.
+//!
+//! `cargo run --release -p ptr-examples --example train_mtr` with no arguments generates (or
+//! reuses, under `--out`) a synthetic dataset, trains the `small` MTR for a few minutes, evaluates
+//! it and constant velocity with the WOMD metrics on held-out synthetic scenes, prints both metric
+//! tables and writes a PNG of one held-out prediction. Options:
+//!
+//! - `--data GLOB` train on WOMD shards (`--val GLOB` for held-out shards; default: the last 10 %);
+//! - `--config NAME|FILE` model config (`full`, `small`, `tiny` or a JSON file of `MtrConfig`);
+//! - `--resume DIR` continue from a checkpoint (a run's `--out` or a checkpoint directory);
+//! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
+//! - `--quick` about two minutes of training, ending with one JSON line
+//!   `{"model": {...}, "constant_velocity": {...}}` of the `average` metrics.
+
+use std::collections::BTreeMap;
+use std::error::Error;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Parser;
+use ptr_backend_cpu::CpuAutodiff;
+use ptr_core::nn::Module;
+use ptr_models::features::batch::LoaderConfig;
+use ptr_models::features::intention_points::{EndpointCollector, IntentionPoints};
+use ptr_models::features::sample::{build_sample, SampleConfig};
+use ptr_models::features::{CommandConfig, MtrFeatureConfig};
+use ptr_models::metrics::baselines::Baseline;
+use ptr_models::metrics::evaluate::evaluate_baseline;
+use ptr_models::metrics::{BreakdownMetrics, MotionMetricsReport};
+use ptr_models::models::mtr::{to_world, IntentionTable, Mtr, MtrConfig};
+use ptr_models::scenario::synth::{write_dataset, SynthConfig};
+use ptr_models::scenario::{DatasetReader, Scenario};
+use ptr_models::train::{evaluate_mtr, predict_mtr, MtrSource, Trainer, TrainerConfig};
+use ptr_models::viz::{build_scene, PredictedModes, SceneOptions};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+type B = CpuAutodiff<f32>;
+
+#[derive(Parser, Debug)]
+#[command(about = "Train MTR and compare it with constant velocity")]
+struct Args {
+    /// WOMD training shards (glob); default: a synthetic dataset.
+    #[arg(long)]
+    data: Option<String>,
+    /// Held-out shards (glob); default: the last 10 % of --data, or synthetic held-out scenes.
+    #[arg(long)]
+    val: Option<String>,
+    /// Model config: full, small, tiny or a JSON file.
+    #[arg(long, default_value = "small")]
+    config: String,
+    /// Continue from a checkpoint directory (or a run's --out).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    #[arg(long, default_value = "target/train_mtr")]
+    out: PathBuf,
+    /// About two minutes of training; ends with one JSON line of average metrics.
+    #[arg(long)]
+    quick: bool,
+    #[arg(long)]
+    epochs: Option<u64>,
+    /// Training time budget in seconds.
+    #[arg(long)]
+    max_seconds: Option<f64>,
+    /// Synthetic training / held-out scenes.
+    #[arg(long)]
+    train_scenes: Option<usize>,
+    #[arg(long)]
+    val_scenes: Option<usize>,
+    #[arg(long, default_value_t = 4)]
+    batch_size: usize,
+    #[arg(long)]
+    lr: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Map polylines per center agent (MTR: 768).
+    #[arg(long, default_value_t = 256)]
+    polylines: usize,
+    /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
+    #[arg(long)]
+    png: Option<PathBuf>,
+}
+
+fn load_glob(glob: &str) -> Result<Vec<Scenario>, Box<dyn Error>> {
+    let mut v = Vec::new();
+    for s in DatasetReader::open(glob)? {
+        v.push(s?);
+    }
+    Ok(v)
+}
+
+/// Reuses `dir`'s shards when present, else writes `n` synthetic scenes there.
+fn synthetic(dir: &Path, n: usize, seed: u64) -> Result<Vec<Scenario>, Box<dyn Error>> {
+    let glob = format!("{}/*", dir.display());
+    if dir.is_dir() {
+        if let Ok(v) = load_glob(&glob) {
+            if v.len() == n {
+                eprintln!("reusing {} synthetic scenes in {}", n, dir.display());
+                return Ok(v);
+            }
+        }
+        std::fs::remove_dir_all(dir)?;
+    }
+    let t = Instant::now();
+    write_dataset(dir, &SynthConfig::default(), n, seed, 100)?;
+    eprintln!(
+        "generated {n} synthetic scenes in {} ({:.1} s)",
+        dir.display(),
+        t.elapsed().as_secs_f64()
+    );
+    load_glob(&glob)
+}
+
+fn model_config(s: &str) -> Result<MtrConfig, Box<dyn Error>> {
+    if let Some(c) = MtrConfig::named(s) {
+        return Ok(c);
+    }
+    let text = std::fs::read_to_string(s).map_err(|e| format!("--config {s}: {e}"))?;
+    Ok(serde_json::from_str(&text).map_err(|e| format!("--config {s}: {e}"))?)
+}
+
+fn intention_points(
+    scenes: &[Scenario],
+    sample: &SampleConfig,
+    k: usize,
+    seed: u64,
+) -> Result<IntentionTable, Box<dyn Error>> {
+    let mut col = EndpointCollector::default();
+    let cmd = CommandConfig::default();
+    let mut rng = StdRng::seed_from_u64(seed);
+    for s in scenes {
+        if let Ok(x) = build_sample(s, sample, &mut rng) {
+            col.add_sample(s, &x, &cmd);
+        }
+    }
+    let mut ip: IntentionPoints = col.cluster(k, seed);
+    // A type absent from the training set falls back to the vehicles' points.
+    for t in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"] {
+        if ip.per_type.get(t).is_none_or(|v| v.len() != k) {
+            let fallback = IntentionTable::fan(k);
+            let v = ip
+                .per_type
+                .get("TYPE_VEHICLE")
+                .filter(|v| v.len() == k)
+                .cloned()
+                .unwrap_or_else(|| fallback.sets[0].clone());
+            ip.per_type.insert(t.to_string(), v);
+        }
+    }
+    Ok(IntentionTable::from_points(&ip, k)?)
+}
+
+fn table(model: &MotionMetricsReport, cv: &MotionMetricsReport) {
+    let rows: [(&str, fn(&BreakdownMetrics) -> f64); 6] = [
+        ("minADE", |m| m.min_ade),
+        ("minFDE", |m| m.min_fde),
+        ("MissRate", |m| m.miss_rate),
+        ("OverlapRate", |m| m.overlap_rate),
+        ("mAP", |m| m.map),
+        ("softmAP", |m| m.soft_map),
+    ];
+    println!(
+        "{:<24} {:>12} {:>12} {:>12}",
+        "breakdown", "metric", "MTR", "const-vel"
+    );
+    let mut names: Vec<&String> = model.breakdowns.keys().collect();
+    names.sort();
+    for name in names {
+        let (a, b) = (&model.breakdowns[name], cv.breakdowns.get(name));
+        if a.is_empty() {
+            continue;
+        }
+        for (r, f) in &rows {
+            println!(
+                "{:<24} {:>12} {:>12.4} {:>12.4}",
+                name,
+                r,
+                f(a),
+                b.map(f).unwrap_or(f64::NAN)
+            );
+        }
+    }
+    for (r, f) in &rows {
+        println!(
+            "{:<24} {:>12} {:>12.4} {:>12.4}",
+            "average",
+            r,
+            f(&model.average),
+            f(&cv.average)
+        );
+    }
+}
+
+fn draw(
+    model: &Mtr<B>,
+    scene: &Scenario,
+    sample: &SampleConfig,
+    path: &Path,
+) -> Result<(), Box<dyn Error>> {
+    let (batches, _, _) = predict_mtr(model, std::slice::from_ref(scene), sample, 1)?;
+    let Some((batch, preds)) = batches.into_iter().next() else {
+        return Err("the picture's scene could not be featurised".into());
+    };
+    let sd = batch.center_objects_world.shape[1];
+    let mut opts = SceneOptions::default();
+    for (i, p) in preds.iter().enumerate() {
+        let st = &batch.center_objects_world.data[i * sd..(i + 1) * sd];
+        let track = scene
+            .tracks
+            .iter()
+            .position(|t| t.id == batch.center_objects_id[i])
+            .unwrap_or(0);
+        opts.predictions.push(PredictedModes {
+            track_index: track,
+            trajectories: p
+                .modes
+                .iter()
+                .map(|(_, tr)| {
+                    tr.iter()
+                        .map(|&q| {
+                            let w = to_world(q, st[0], st[1], st[6]);
+                            (w[0] as f64, w[1] as f64)
+                        })
+                        .collect()
+                })
+                .collect(),
+            scores: p.modes.iter().map(|m| m.0).collect(),
+        });
+        if i == 0 {
+            opts.focus_track = Some(track);
+        }
+    }
+    ptr_models::viz::save(&build_scene(scene, &opts), path)?;
+    Ok(())
+}
+
+fn main() -> Result<(), Box<dyn Error>> {
+    let a = Args::parse();
+    std::fs::create_dir_all(&a.out)?;
+    let cfg = model_config(&a.config)?;
+    let (n_train, n_val, budget) = if a.quick {
+        (
+            a.train_scenes.unwrap_or(240),
+            a.val_scenes.unwrap_or(60),
+            a.max_seconds.unwrap_or(110.0),
+        )
+    } else {
+        (
+            a.train_scenes.unwrap_or(600),
+            a.val_scenes.unwrap_or(100),
+            a.max_seconds.unwrap_or(300.0),
+        )
+    };
+    let (train, val) = match &a.data {
+        Some(g) => {
+            let mut t = load_glob(g)?;
+            let v = match &a.val {
+                Some(vg) => load_glob(vg)?,
+                None => {
+                    let k = (t.len() / 10).max(1).min(t.len());
+                    t.split_off(t.len() - k)
+                }
+            };
+            (t, v)
+        }
+        None => (
+            synthetic(&a.out.join("synth_train"), n_train, a.seed)?,
+            synthetic(
+                &a.out.join("synth_val"),
+                n_val,
+                a.seed.wrapping_add(1_000_003),
+            )?,
+        ),
+    };
+    eprintln!(
+        "{} training scenes, {} held-out scenes",
+        train.len(),
+        val.len()
+    );
+    let sample = SampleConfig {
+        mtr: MtrFeatureConfig {
+            num_of_src_polylines: a.polylines,
+            ..MtrFeatureConfig::default()
+        },
+        ..SampleConfig::default()
+    };
+    let k = cfg.decoder.num_intention_points;
+    let ip_path = a.out.join("intention_points.json");
+    let intention = match (&a.resume, IntentionPoints::load(&ip_path)) {
+        (Some(_), Ok(ip)) => IntentionTable::from_points(&ip, k)?,
+        _ => {
+            let t = intention_points(&train, &sample, k, a.seed)?;
+            let mut ip = IntentionPoints {
+                k,
+                per_type: BTreeMap::new(),
+                per_vehicle_command: BTreeMap::new(),
+            };
+            for (name, set) in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"]
+                .iter()
+                .zip(&t.sets)
+            {
+                ip.per_type.insert(name.to_string(), set.clone());
+            }
+            ip.save(&ip_path)?;
+            t
+        }
+    };
+    let device = Default::default();
+    let model: Mtr<B> = cfg.init(intention, &device, a.seed);
+    eprintln!("MTR `{}`: {} parameters", cfg.name, model.num_params());
+    let tcfg = TrainerConfig {
+        epochs: a.epochs.unwrap_or(1000),
+        lr: a.lr.unwrap_or(if cfg.name == "full" { 1e-4 } else { 1e-3 }),
+        seed: a.seed,
+        log_every: 10,
+        eval_every: 0,
+        max_seconds: Some(budget),
+        out_dir: Some(a.out.clone()),
+        ..TrainerConfig::default()
+    };
+    let source = MtrSource::new(
+        train,
+        sample.clone(),
+        LoaderConfig {
+            batch_size: a.batch_size,
+            seed: a.seed,
+            workers: 1,
+            prefetch: 2,
+            ..LoaderConfig::default()
+        },
+    );
+    let mut trainer = match &a.resume {
+        Some(dir) => Trainer::resume(model, tcfg, dir, &device)?,
+        None => Trainer::new(model, tcfg)?,
+    };
+    let t0 = Instant::now();
+    let steps0 = trainer.state.scenes_seen;
+    trainer.fit(&source, &mut |_, _| Ok(BTreeMap::new()))?;
+    let train_s = t0.elapsed().as_secs_f64();
+    let scenes = trainer.state.scenes_seen - steps0;
+    eprintln!(
+        "trained {} steps ({} scenes) in {train_s:.1} s: {:.2} scenes/s; first loss {:.3}, last loss {:.3}",
+        trainer.losses.len(),
+        scenes,
+        scenes as f64 / train_s.max(1e-9),
+        trainer.losses.first().map(|l| l.1).unwrap_or(f64::NAN),
+        trainer.losses.last().map(|l| l.1).unwrap_or(f64::NAN),
+    );
+    let t1 = Instant::now();
+    let report = evaluate_mtr(&trainer.model, &val, &sample, 8)?;
+    let infer_s = t1.elapsed().as_secs_f64();
+    eprintln!(
+        "inference + metrics on {} held-out scenes: {infer_s:.1} s ({:.2} scenes/s)",
+        val.len(),
+        val.len() as f64 / infer_s.max(1e-9)
+    );
+    let cv = evaluate_baseline(
+        val.iter().cloned().map(Ok),
+        Baseline::ConstantVelocity,
+        false,
+        false,
+    )?
+    .report;
+    table(&report, &cv);
+    let png = a
+        .png
+        .clone()
+        .unwrap_or_else(|| a.out.join("prediction.png"));
+    if let Some(scene) = val.first() {
+        match draw(&trainer.model, scene, &sample, &png) {
+            Ok(()) => eprintln!("prediction picture: {}", png.display()),
+            Err(e) => eprintln!("no picture: {e}"),
+        }
+    }
+    std::fs::write(
+        a.out.join("metrics.json"),
+        serde_json::to_string_pretty(
+            &serde_json::json!({"model": report, "constant_velocity": cv}),
+        )?,
+    )?;
+    if a.quick {
+        println!(
+            "{}",
+            serde_json::json!({"model": report.average, "constant_velocity": cv.average})
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! Checkpoints: model weights and buffers (safetensors by parameter path), optimiser state
+//! (AdamW moments and step counts) and trainer state (epoch, position in the epoch, step, seed;
+//! every RNG of a run is derived from these, see `trainer.rs`) in one directory
+//! `<dir>/ckpt-<step>/`. A checkpoint is written into a temporary directory that is renamed into
+//! place, and the `LATEST` file naming it is replaced atomically afterwards, so a crash at any
+//! moment leaves the previous checkpoint intact. The two newest checkpoints are kept.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use ptr_core::nn::Module;
+use ptr_core::prelude::*;
+use ptr_core::record::{load_module, save_module, write_atomic};
+use serde::{Deserialize, Serialize};
+
+/// Where a run stands; with the seed it determines every later batch and dropout mask.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerState {
+    pub epoch: u64,
+    /// Batches of `epoch` already trained.
+    pub batch_in_epoch: usize,
+    /// Optimiser steps taken.
+    pub step: u64,
+    pub seed: u64,
+    pub scenes_seen: u64,
+    /// Epochs whose evaluation has run.
+    #[serde(default)]
+    pub evaluated_epochs: Vec<u64>,
+}
+
+impl TrainerState {
+    pub fn new(seed: u64) -> Self {
+        TrainerState {
+            epoch: 0,
+            batch_in_epoch: 0,
+            step: 0,
+            seed,
+            scenes_seen: 0,
+            evaluated_epochs: Vec::new(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: trainer state: {source}")]
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error("{path}: no checkpoint (no LATEST file and no ckpt-* directory)")]
+    Missing { path: PathBuf },
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> CheckpointError + '_ {
+    move |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes a checkpoint of `model`, `optim` and `state` (plus `config_json`, the model config)
+/// under `dir`; returns its path.
+pub fn save_checkpoint<B: AutodiffBackend, M: Module<B>>(
+    dir: &Path,
+    model: &M,
+    optim: &AdamW<B>,
+    state: &TrainerState,
+    config_json: &str,
+) -> Result<PathBuf, CheckpointError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let name = format!("ckpt-{:09}", state.step);
+    let final_dir = dir.join(&name);
+    let tmp = dir.join(format!(".{name}.tmp"));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    let mut meta = BTreeMap::new();
+    meta.insert("step".to_string(), state.step.to_string());
+    save_module(model, tmp.join("model.safetensors"), meta)?;
+    optim.save(tmp.join("optim.safetensors"))?;
+    let st = serde_json::to_string_pretty(state).map_err(|source| CheckpointError::Json {
+        path: tmp.clone(),
+        source,
+    })?;
+    write_atomic(&tmp.join("trainer.json"), st.as_bytes())?;
+    write_atomic(&tmp.join("config.json"), config_json.as_bytes())?;
+    if final_dir.exists() {
+        std::fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
+    }
+    std::fs::rename(&tmp, &final_dir).map_err(io(&final_dir))?;
+    write_atomic(&dir.join("LATEST"), name.as_bytes())?;
+    // Keep the two newest.
+    let mut all: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(io(dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_dir()
+                && p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with("ckpt-"))
+        })
+        .collect();
+    all.sort();
+    if all.len() > 2 {
+        for old in &all[..all.len() - 2] {
+            let _ = std::fs::remove_dir_all(old);
+        }
+    }
+    Ok(final_dir)
+}
+
+/// The newest checkpoint under `dir` (by `LATEST`, else the highest `ckpt-*`), or `dir` itself
+/// when it is a checkpoint directory.
+pub fn latest_checkpoint(dir: &Path) -> Result<PathBuf, CheckpointError> {
+    if dir.join("trainer.json").is_file() {
+        return Ok(dir.to_path_buf());
+    }
+    if let Ok(name) = std::fs::read_to_string(dir.join("LATEST")) {
+        let p = dir.join(name.trim());
+        if p.join("trainer.json").is_file() {
+            return Ok(p);
+        }
+    }
+    let mut all: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(io(dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("trainer.json").is_file())
+        .collect();
+    all.sort();
+    all.pop().ok_or_else(|| CheckpointError::Missing {
+        path: dir.to_path_buf(),
+    })
+}
+
+/// Loads a checkpoint into `model` (strictly: every key must match) and returns the optimiser and
+/// trainer state. Call `require_grad` on the model afterwards.
+pub fn load_checkpoint<B: AutodiffBackend, M: Module<B>>(
+    ckpt: &Path,
+    model: &mut M,
+    device: &B::Device,
+) -> Result<(AdamW<B>, TrainerState), CheckpointError> {
+    load_module(
+        model,
+        ckpt.join("model.safetensors"),
+        &KeyMap::default(),
+        LoadOptions::strict(),
+    )?;
+    let optim = AdamW::load(ckpt.join("optim.safetensors"), device)?;
+    let p = ckpt.join("trainer.json");
+    let s = std::fs::read_to_string(&p).map_err(io(&p))?;
+    let state =
+        serde_json::from_str(&s).map_err(|source| CheckpointError::Json { path: p, source })?;
+    Ok((optim, state))
+}

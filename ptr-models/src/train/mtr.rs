@@ -1,0 +1,232 @@
+//! MTR glue for the trainer: the training step of [`Mtr`] (forward, MTR loss, hook losses), a
+//! shuffled, prefetching loader over in-memory scenarios ([`MtrSource`], built on the features'
+//! `PrefetchLoader` with the same per-batch seeding as `features::batch::mtr_loader`, plus a start
+//! offset for exact resume), prediction (eval mode, no graph) and evaluation with the WOMD metrics.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use ptr_core::prelude::*;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+use super::trainer::{BatchSource, TrainModel};
+use crate::features::batch::{collate, epoch_batches, LoaderConfig, MtrBatch, PrefetchLoader};
+use crate::features::sample::{build_sample, SampleConfig};
+use crate::loss::mtr_loss;
+use crate::metrics::config::MotionMetricsConfig;
+use crate::metrics::evaluate::SubmissionEvaluator;
+use crate::metrics::submission::{
+    ChallengeScenarioPredictions, MotionChallengeSubmission, SubmissionType,
+};
+use crate::metrics::MotionMetricsReport;
+use crate::models::mtr::inference::final_predictions;
+use crate::models::mtr::{to_submission, FinalPrediction, Mtr, MtrHooks, MtrInput, MtrTargets};
+use crate::scenario::Scenario;
+
+impl<B: AutodiffBackend, H: MtrHooks<B>> TrainModel<B> for Mtr<B, H> {
+    type Batch = MtrBatch;
+
+    fn train_loss(&self, batch: &MtrBatch) -> (Tensor<B, 1>, BTreeMap<String, f64>) {
+        let device = B::Device::default();
+        let input = MtrInput::from_batch(batch, &device);
+        let targets = MtrTargets::from_batch(batch, &device);
+        let out = self.forward(&input);
+        let mut l = mtr_loss(&out, &targets, &self.config.loss);
+        let mut total = l.total;
+        for (name, t) in self.extensions.extra_losses(&input, &targets, &out) {
+            l.scalars.insert(name, t.scalar_f64());
+            total = total.add(&t);
+        }
+        l.scalars.insert("loss".into(), total.scalar_f64());
+        l.scalars
+            .insert("center_agents".into(), batch.num_center() as f64);
+        (total, l.scalars)
+    }
+
+    fn reseed(&mut self, seed: u64) {
+        Mtr::reseed(self, seed);
+    }
+
+    fn num_scenes(batch: &MtrBatch) -> usize {
+        batch.batch_sample_count.len()
+    }
+
+    fn describe(batch: &MtrBatch) -> String {
+        format!(
+            "{} scenes ({} center agents): {}",
+            batch.scenario_ids.len(),
+            batch.num_center(),
+            batch.scenario_ids.join(", ")
+        )
+    }
+
+    fn config_json(&self) -> String {
+        serde_json::to_string_pretty(&self.config).unwrap_or_default()
+    }
+}
+
+/// Batches over in-memory scenarios: a seeded shuffle per epoch, featurised on worker threads.
+/// Scenes that fail featurisation are skipped (counted in `skipped`); a batch with none left is an
+/// error naming its scenes.
+pub struct MtrSource {
+    pub scenarios: Arc<Vec<Scenario>>,
+    pub sample: Arc<SampleConfig>,
+    pub loader: LoaderConfig,
+}
+
+impl MtrSource {
+    pub fn new(scenarios: Vec<Scenario>, sample: SampleConfig, loader: LoaderConfig) -> Self {
+        MtrSource {
+            scenarios: Arc::new(scenarios),
+            sample: Arc::new(sample),
+            loader,
+        }
+    }
+}
+
+/// The batch `b` of `epoch`, exactly as `features::batch::mtr_loader` makes it.
+fn make_batch(
+    scenarios: &[Scenario],
+    sample: &SampleConfig,
+    idx: &[usize],
+    seed: u64,
+    epoch: u64,
+    b: usize,
+) -> Result<MtrBatch, String> {
+    let mut rng = StdRng::seed_from_u64(
+        seed.wrapping_add(epoch << 32)
+            .wrapping_add(b as u64)
+            .wrapping_mul(0x2545_F491_4F6C_DD1D),
+    );
+    let mut samples = Vec::new();
+    let mut errs = Vec::new();
+    for &i in idx {
+        match build_sample(&scenarios[i], sample, &mut rng) {
+            Ok(s) => samples.push(s),
+            Err(e) => errs.push(e.to_string()),
+        }
+    }
+    if samples.is_empty() {
+        return Err(format!(
+            "no scenario could be featurised: {}",
+            errs.join("; ")
+        ));
+    }
+    Ok(collate(&samples))
+}
+
+impl BatchSource<MtrBatch> for MtrSource {
+    fn num_batches(&self, epoch: u64) -> usize {
+        epoch_batches(self.scenarios.len(), &self.loader, epoch).len()
+    }
+
+    fn batches(
+        &self,
+        epoch: u64,
+        start: usize,
+    ) -> Box<dyn Iterator<Item = Result<MtrBatch, String>> + '_> {
+        let all = epoch_batches(self.scenarios.len(), &self.loader, epoch);
+        let rest: Arc<Vec<Vec<usize>>> = Arc::new(all.into_iter().skip(start).collect());
+        let (sc, sa, seed) = (
+            self.scenarios.clone(),
+            self.sample.clone(),
+            self.loader.seed,
+        );
+        let n = rest.len();
+        Box::new(PrefetchLoader::new(
+            n,
+            self.loader.workers,
+            self.loader.prefetch,
+            move |i| make_batch(&sc, &sa, &rest[i], seed, epoch, start + i),
+        ))
+    }
+}
+
+/// The model's predictions for `scenarios` (eval mode, no autodiff graph): per featurised batch the
+/// batch and its final predictions (6 modes, agent frame), the submission entries (world frame),
+/// and the number of scenes that could not be featurised.
+pub fn predict_mtr<B: Backend, H: MtrHooks<B>>(
+    model: &Mtr<B, H>,
+    scenarios: &[Scenario],
+    sample: &SampleConfig,
+    batch_size: usize,
+) -> Result<
+    (
+        Vec<(MtrBatch, Vec<FinalPrediction>)>,
+        Vec<ChallengeScenarioPredictions>,
+        usize,
+    ),
+    String,
+> {
+    let mut m = model.clone();
+    m.set_training(false);
+    let device = B::Device::default();
+    let n_modes = m.config.decoder.num_motion_modes;
+    let thresh = m.config.decoder.nms_dist_thresh;
+    let mut rng = StdRng::seed_from_u64(0);
+    let mut out = Vec::new();
+    let mut entries = Vec::new();
+    let mut skipped = 0;
+    for chunk in scenarios.chunks(batch_size.max(1)) {
+        let samples: Vec<_> = chunk
+            .iter()
+            .filter_map(|s| match build_sample(s, sample, &mut rng) {
+                Ok(x) => Some(x),
+                Err(_) => {
+                    skipped += 1;
+                    None
+                }
+            })
+            .collect();
+        if samples.is_empty() {
+            continue;
+        }
+        let batch = collate(&samples);
+        let preds = no_grad(|| {
+            let input = MtrInput::from_batch(&batch, &device);
+            let o = m.forward(&input);
+            final_predictions(&o, n_modes, thresh)
+        });
+        entries.extend(to_submission(&batch, &preds).map_err(|e| e.to_string())?);
+        out.push((batch, preds));
+    }
+    Ok((out, entries, skipped))
+}
+
+/// A submission of the model's predictions (motion prediction, as the official format).
+pub fn mtr_submission(
+    entries: Vec<ChallengeScenarioPredictions>,
+    params: usize,
+) -> MotionChallengeSubmission {
+    MotionChallengeSubmission {
+        scenario_predictions: entries,
+        submission_type: SubmissionType::MotionPrediction as i32,
+        unique_method_name: "ptr-rs MTR".into(),
+        description: "MTR (Motion Transformer) reimplemented in ptr-rs".into(),
+        num_model_parameters: params.to_string(),
+        ..Default::default()
+    }
+}
+
+/// WOMD motion metrics (challenge config) of the model on `scenarios` (those that featurise).
+pub fn evaluate_mtr<B: Backend, H: MtrHooks<B>>(
+    model: &Mtr<B, H>,
+    scenarios: &[Scenario],
+    sample: &SampleConfig,
+    batch_size: usize,
+) -> Result<MotionMetricsReport, String> {
+    let (_, entries, _) = predict_mtr(model, scenarios, sample, batch_size)?;
+    let predicted: std::collections::BTreeSet<String> =
+        entries.iter().map(|e| e.scenario_id.clone()).collect();
+    let sub = mtr_submission(entries, model.num_params());
+    let mut ev = SubmissionEvaluator::new(MotionMetricsConfig::challenge(), &sub)
+        .map_err(|e| e.to_string())?;
+    for s in scenarios
+        .iter()
+        .filter(|s| predicted.contains(&s.scenario_id))
+    {
+        ev.add_scenario(s).map_err(|e| e.to_string())?;
+    }
+    ev.finish(true).map_err(|e| e.to_string())
+}

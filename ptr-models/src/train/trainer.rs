@@ -1,0 +1,364 @@
+//! The generic trainer (DESIGN.md section 8; MTR's `OPTIMIZATION`, `reference/mtr.md` 5.1):
+//! AdamW (lr 1e-4, weight decay 0.01), step decay by epoch (0.5 at epochs 22, 24, 26, 28, floor
+//! 0.01), global-norm clipping (1000), a progress line every `log_every` steps on stderr with the
+//! loss and scenes/s, a JSONL log of every scalar, evaluation every `eval_every` epochs, atomic
+//! checkpoints and exact resume.
+//!
+//! Determinism: the batch order of an epoch comes from `(seed, epoch)` (the loader), and before
+//! each step every dropout RNG of the model is re-seeded from `(seed, step)`, so nothing random
+//! depends on history that a checkpoint would not hold. A run resumed from the checkpoint at step
+//! `s` therefore produces the same losses as the uninterrupted run from step `s` on (tested).
+//!
+//! A non-finite loss or gradient norm stops training with [`TrainError::NonFinite`], naming the
+//! epoch, the batch and its contents; nothing is written for that step, so the last checkpoint on
+//! disk is the last good state.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use ptr_core::nn::AutodiffModule;
+use ptr_core::optim::StepDecay;
+use ptr_core::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{
+    latest_checkpoint, load_checkpoint, save_checkpoint, CheckpointError, TrainerState,
+};
+use super::log::JsonlLog;
+
+/// A model the trainer can train on backend `B` with batches of type `Batch`.
+pub trait TrainModel<B: AutodiffBackend>: AutodiffModule<B> + Clone {
+    type Batch: Send + 'static;
+    /// The training loss of a batch (tracked) and the scalars to log.
+    fn train_loss(&self, batch: &Self::Batch) -> (Tensor<B, 1>, BTreeMap<String, f64>);
+    /// Re-seeds every RNG the forward pass uses (dropout).
+    fn reseed(&mut self, seed: u64);
+    /// Scenes in a batch (throughput).
+    fn num_scenes(batch: &Self::Batch) -> usize;
+    /// A short description of a batch for error messages (e.g. its scenario ids).
+    fn describe(batch: &Self::Batch) -> String;
+    /// The model config as JSON (saved in checkpoints).
+    fn config_json(&self) -> String;
+}
+
+/// Batches per epoch, deterministic given the epoch.
+pub trait BatchSource<T> {
+    fn num_batches(&self, epoch: u64) -> usize;
+    /// The batches of `epoch` from index `start` on (errors name the batch).
+    fn batches(&self, epoch: u64, start: usize)
+        -> Box<dyn Iterator<Item = Result<T, String>> + '_>;
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainerConfig {
+    pub epochs: u64,
+    pub lr: f64,
+    pub weight_decay: f64,
+    /// Step decay: `lr * max(gamma^(milestones passed), min_factor)` by epoch.
+    pub lr_milestones: Vec<f64>,
+    pub lr_gamma: f64,
+    pub lr_min_factor: f64,
+    pub grad_clip: f64,
+    pub seed: u64,
+    /// Progress line and JSONL record every this many steps.
+    pub log_every: u64,
+    /// Evaluate after every this many epochs (0: never).
+    pub eval_every: u64,
+    /// Checkpoint every this many steps besides every epoch end (0: only at epoch ends).
+    pub checkpoint_every: u64,
+    pub max_steps: Option<u64>,
+    pub max_seconds: Option<f64>,
+    /// Checkpoints under `out_dir/checkpoints`, log at `out_dir/train.jsonl` (None: neither).
+    pub out_dir: Option<PathBuf>,
+    /// Print progress lines.
+    pub progress: bool,
+}
+
+impl Default for TrainerConfig {
+    /// MTR's optimisation settings.
+    fn default() -> Self {
+        let s = StepDecay::mtr(1e-4);
+        TrainerConfig {
+            epochs: 30,
+            lr: s.base_lr,
+            weight_decay: 0.01,
+            lr_milestones: s.milestones,
+            lr_gamma: s.gamma,
+            lr_min_factor: s.min_factor,
+            grad_clip: 1000.0,
+            seed: 0,
+            log_every: 10,
+            eval_every: 0,
+            checkpoint_every: 0,
+            max_steps: None,
+            max_seconds: None,
+            out_dir: None,
+            progress: true,
+        }
+    }
+}
+
+impl TrainerConfig {
+    pub fn lr_at(&self, epoch: u64) -> f64 {
+        StepDecay {
+            base_lr: self.lr,
+            milestones: self.lr_milestones.clone(),
+            gamma: self.lr_gamma,
+            min_factor: self.lr_min_factor,
+        }
+        .lr(epoch as f64)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("non-finite {what} ({value}) at epoch {epoch}, batch {batch} (step {step}): {batch_desc}; the last good checkpoint is kept")]
+    NonFinite {
+        what: &'static str,
+        value: f64,
+        epoch: u64,
+        batch: usize,
+        step: u64,
+        batch_desc: String,
+    },
+    #[error("epoch {epoch}, batch {batch}: {msg}")]
+    Data {
+        epoch: u64,
+        batch: usize,
+        msg: String,
+    },
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("evaluation after epoch {epoch}: {msg}")]
+    Eval { epoch: u64, msg: String },
+    #[error("log {path}: {source}")]
+    Log {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Why `fit` returned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepOutcome {
+    /// All epochs done.
+    Finished,
+    /// `max_steps` or `max_seconds` reached.
+    Limit,
+}
+
+/// Seed of step `step`'s RNGs.
+pub fn step_seed(seed: u64, step: u64) -> u64 {
+    let mut z = seed ^ step.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Evaluation callback: the model and the epoch just finished; returns metrics to log.
+pub type EvalFn<'a, M> = dyn FnMut(&M, u64) -> Result<BTreeMap<String, f64>, String> + 'a;
+
+pub struct Trainer<B: AutodiffBackend, M: TrainModel<B>> {
+    pub model: M,
+    pub optim: AdamW<B>,
+    pub state: TrainerState,
+    pub config: TrainerConfig,
+    /// `(step, loss)` of every step of this session.
+    pub losses: Vec<(u64, f64)>,
+    /// The last evaluation's metrics.
+    pub last_eval: BTreeMap<String, f64>,
+    log: Option<JsonlLog>,
+}
+
+impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
+    pub fn new(model: M, config: TrainerConfig) -> Result<Self, TrainError> {
+        let optim = AdamW::new(AdamWConfig {
+            weight_decay: config.weight_decay,
+            ..AdamWConfig::default()
+        });
+        let state = TrainerState::new(config.seed);
+        Self::assemble(model.require_grad(), optim, state, config)
+    }
+
+    /// Continues from the newest checkpoint under `dir` (or the checkpoint `dir`): `model` must be
+    /// built from the same config; its weights, the optimiser and the trainer state are replaced.
+    pub fn resume(
+        mut model: M,
+        config: TrainerConfig,
+        dir: &std::path::Path,
+        device: &B::Device,
+    ) -> Result<Self, TrainError> {
+        let ckpt = latest_checkpoint(dir)?;
+        let (optim, state) = load_checkpoint(&ckpt, &mut model, device)?;
+        Self::assemble(model.require_grad(), optim, state, config)
+    }
+
+    fn assemble(
+        model: M,
+        optim: AdamW<B>,
+        state: TrainerState,
+        config: TrainerConfig,
+    ) -> Result<Self, TrainError> {
+        let log = match &config.out_dir {
+            Some(d) => {
+                let p = d.join("train.jsonl");
+                Some(JsonlLog::open(&p).map_err(|source| TrainError::Log { path: p, source })?)
+            }
+            None => None,
+        };
+        Ok(Trainer {
+            model,
+            optim,
+            state,
+            config,
+            losses: Vec::new(),
+            last_eval: BTreeMap::new(),
+            log,
+        })
+    }
+
+    fn write_log(&mut self, kind: &str, scalars: &BTreeMap<String, f64>) -> Result<(), TrainError> {
+        let ints = [
+            ("step", self.state.step),
+            ("epoch", self.state.epoch),
+            ("batch", self.state.batch_in_epoch as u64),
+        ];
+        if let Some(l) = &mut self.log {
+            l.write(kind, &ints, scalars)
+                .map_err(|source| TrainError::Log {
+                    path: l.path().to_path_buf(),
+                    source,
+                })?;
+        }
+        Ok(())
+    }
+
+    /// Writes a checkpoint now (no-op without `out_dir`).
+    pub fn checkpoint(&self) -> Result<Option<PathBuf>, TrainError> {
+        match &self.config.out_dir {
+            Some(d) => Ok(Some(save_checkpoint(
+                &d.join("checkpoints"),
+                &self.model,
+                &self.optim,
+                &self.state,
+                &self.model.config_json(),
+            )?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Trains until all epochs are done or a limit is hit.
+    pub fn fit<S: BatchSource<M::Batch>>(
+        &mut self,
+        data: &S,
+        eval: &mut EvalFn<'_, M>,
+    ) -> Result<StepOutcome, TrainError> {
+        let start = Instant::now();
+        let mut window = (Instant::now(), 0usize, 0u64);
+        let mut stop = false;
+        while self.state.epoch < self.config.epochs {
+            let epoch = self.state.epoch;
+            let nb = data.num_batches(epoch);
+            let lr = self.config.lr_at(epoch);
+            let first = self.state.batch_in_epoch;
+            for (off, item) in data.batches(epoch, first).enumerate() {
+                let bi = first + off;
+                let batch = item.map_err(|msg| TrainError::Data {
+                    epoch,
+                    batch: bi,
+                    msg,
+                })?;
+                self.model
+                    .reseed(step_seed(self.state.seed, self.state.step));
+                let (loss, mut scalars) = self.model.train_loss(&batch);
+                let value = loss.scalar_f64();
+                let non_finite = |what, value| TrainError::NonFinite {
+                    what,
+                    value,
+                    epoch,
+                    batch: bi,
+                    step: self.state.step,
+                    batch_desc: M::describe(&batch),
+                };
+                if !value.is_finite() {
+                    return Err(non_finite("loss", value));
+                }
+                let mut grads = loss.backward();
+                let norm = clip_grad_norm(&self.model, &mut grads, self.config.grad_clip);
+                if !norm.is_finite() {
+                    return Err(non_finite("gradient norm", norm));
+                }
+                self.optim.step(lr, &mut self.model, &grads);
+                drop(grads);
+                let scenes = M::num_scenes(&batch);
+                self.state.step += 1;
+                self.state.batch_in_epoch = bi + 1;
+                self.state.scenes_seen += scenes as u64;
+                self.losses.push((self.state.step, value));
+                window.1 += scenes;
+                window.2 += 1;
+                let every = self.config.log_every.max(1);
+                if self.state.step % every == 0 || bi + 1 == nb {
+                    let dt = window.0.elapsed().as_secs_f64().max(1e-9);
+                    let sps = window.1 as f64 / dt;
+                    scalars.insert("lr".into(), lr);
+                    scalars.insert("grad_norm".into(), norm);
+                    scalars.insert("scenes_per_s".into(), sps);
+                    scalars.insert("seconds_per_step".into(), dt / window.2.max(1) as f64);
+                    self.write_log("train", &scalars)?;
+                    if self.config.progress {
+                        eprintln!(
+                            "epoch {epoch} [{}/{nb}] step {} loss {value:.4} lr {lr:.2e} |g| {norm:.1} {sps:.2} scenes/s",
+                            bi + 1,
+                            self.state.step
+                        );
+                    }
+                    window = (Instant::now(), 0, 0);
+                }
+                if self.config.checkpoint_every > 0
+                    && self.state.step % self.config.checkpoint_every == 0
+                {
+                    self.checkpoint()?;
+                }
+                let hit_steps = self.config.max_steps.is_some_and(|m| self.state.step >= m);
+                let hit_time = self
+                    .config
+                    .max_seconds
+                    .is_some_and(|s| start.elapsed().as_secs_f64() >= s);
+                if hit_steps || hit_time {
+                    stop = true;
+                    break;
+                }
+            }
+            if self.state.batch_in_epoch >= nb {
+                self.state.epoch += 1;
+                self.state.batch_in_epoch = 0;
+                let e = self.state.epoch;
+                if self.config.eval_every > 0
+                    && (e % self.config.eval_every == 0 || e == self.config.epochs)
+                {
+                    self.last_eval =
+                        eval(&self.model, e).map_err(|msg| TrainError::Eval { epoch: e, msg })?;
+                    self.state.evaluated_epochs.push(e);
+                    let m = self.last_eval.clone();
+                    self.write_log("eval", &m)?;
+                    if self.config.progress {
+                        eprintln!(
+                            "eval after epoch {e}: {}",
+                            serde_json::to_string(&m).unwrap_or_default()
+                        );
+                    }
+                }
+                self.checkpoint()?;
+            } else if stop {
+                self.checkpoint()?;
+            }
+            if stop {
+                return Ok(StepOutcome::Limit);
+            }
+        }
+        Ok(StepOutcome::Finished)
+    }
+}
