@@ -28,6 +28,7 @@ subcommands! {
     SynthStats => synth_stats, "Print realism statistics (JSON) of Scenario shards matching a glob";
     Evaluate => evaluate, "WOMD motion metrics of a submission or a baseline (JSON)";
     Cluster => cluster, "Intention points by k-means over GT endpoints, per type and vehicle command";
+    Info => info, "Facts about a model config (JSON), e.g. its parameter count";
     Visualize => visualize, "Draw a scenario (PNG or SVG) with map, agents and reachable lanes";
 }
 

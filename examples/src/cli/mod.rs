@@ -3,6 +3,7 @@
 
 pub mod cluster;
 pub mod evaluate;
+pub mod info;
 pub mod inspect;
 pub mod synth;
 pub mod synth_stats;

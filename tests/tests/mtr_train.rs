@@ -1,0 +1,186 @@
+//! MTR training end to end on small synthetic sets: the loss falls; resuming from a checkpoint
+//! continues with the same losses as an uninterrupted run; a non-finite loss stops with the batch
+//! named; and (longer, see its doc) a trained small model beats constant velocity on held-out
+//! scenes in minADE and 8 s miss rate.
+
+mod support;
+
+use std::collections::BTreeMap;
+
+use ptr_backend_cpu::CpuAutodiff;
+use ptr_models::features::batch::LoaderConfig;
+use ptr_models::metrics::baselines::Baseline;
+use ptr_models::metrics::evaluate::evaluate_baseline;
+use ptr_models::models::mtr::{Mtr, MtrConfig};
+use ptr_models::train::{evaluate_mtr, MtrSource, TrainError, Trainer, TrainerConfig};
+use support::mtr as s;
+
+type B = CpuAutodiff<f32>;
+
+fn tmpdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("ptr-mtr-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn source(scenes: Vec<ptr_models::scenario::Scenario>, polylines: usize, bs: usize, seed: u64) -> MtrSource {
+    MtrSource::new(
+        scenes,
+        s::sample_config(polylines),
+        LoaderConfig {
+            batch_size: bs,
+            seed,
+            workers: 2,
+            prefetch: 2,
+            ..LoaderConfig::default()
+        },
+    )
+}
+
+fn mean(v: &[(u64, f64)]) -> f64 {
+    v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn loss_falls_on_a_small_synthetic_set() {
+    let scenes = s::scenes(8, 7);
+    let sc = s::sample_config(48);
+    let cfg = MtrConfig::tiny();
+    let model: Mtr<B> = cfg.init(s::intention(&scenes, &sc, 16), &Default::default(), 0);
+    let tcfg = TrainerConfig {
+        epochs: 8,
+        lr: 3e-3,
+        progress: false,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(model, tcfg).unwrap();
+    t.fit(&source(scenes, 48, 4, 1), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    assert_eq!(t.losses.len(), 16);
+    let first = mean(&t.losses[..4]);
+    let last = mean(&t.losses[12..]);
+    // Same 8 scenes every epoch: memorising them must lower the loss substantially.
+    assert!(last < 0.7 * first, "loss {first} -> {last}: {:?}", t.losses);
+}
+
+#[test]
+fn resume_continues_with_identical_losses() {
+    let scenes = s::scenes(6, 3);
+    let sc = s::sample_config(32);
+    let mut cfg = MtrConfig::tiny();
+    // Dropout on, so the test also covers the per-step RNG re-seeding.
+    cfg.encoder.dropout = 0.1;
+    cfg.decoder.dropout = 0.1;
+    let ip = s::intention(&scenes, &sc, 16);
+    let dev = Default::default();
+    let tcfg = |out: &std::path::Path, max_steps: Option<u64>| TrainerConfig {
+        epochs: 2,
+        lr: 1e-3,
+        seed: 5,
+        max_steps,
+        out_dir: Some(out.to_path_buf()),
+        progress: false,
+        ..TrainerConfig::default()
+    };
+    // 6 scenes, batch 2: 3 batches per epoch, 6 steps; interrupt after step 4 (mid-epoch 2).
+    let full_dir = tmpdir("full");
+    let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&full_dir, None)).unwrap();
+    full.fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    let part_dir = tmpdir("part");
+    let mut first = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&part_dir, Some(4))).unwrap();
+    first
+        .fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    assert_eq!(first.state.step, 4);
+    drop(first);
+    // A fresh model (different init seed: the checkpoint must replace everything).
+    let mut resumed = Trainer::resume(
+        cfg.init::<B>(ip, &dev, 77),
+        tcfg(&part_dir, None),
+        &part_dir.join("checkpoints"),
+        &dev,
+    )
+    .unwrap();
+    assert_eq!((resumed.state.epoch, resumed.state.batch_in_epoch), (1, 1));
+    resumed
+        .fit(&source(scenes, 32, 2, 9), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    assert_eq!(full.losses.len(), 6);
+    assert_eq!(resumed.losses, full.losses[4..].to_vec());
+    let log = std::fs::read_to_string(part_dir.join("train.jsonl")).unwrap();
+    assert!(log.lines().count() >= 6 && log.contains("\"loss\""));
+    let _ = std::fs::remove_dir_all(full_dir);
+    let _ = std::fs::remove_dir_all(part_dir);
+}
+
+#[test]
+fn non_finite_loss_stops_and_names_the_batch() {
+    let mut scenes = s::scenes(4, 13);
+    // Poison one scene's history: a NaN position of every track at the current step.
+    for t in &mut scenes[2].tracks {
+        if let Some(st) = t.states.get_mut(10) {
+            st.center_x = f64::NAN;
+        }
+    }
+    let bad_id = scenes[2].scenario_id.clone();
+    let sc = s::sample_config(32);
+    let cfg = MtrConfig::tiny();
+    let model: Mtr<B> = cfg.init(s::intention(&scenes[..2], &sc, 16), &Default::default(), 0);
+    let out = tmpdir("nan");
+    let tcfg = TrainerConfig {
+        epochs: 1,
+        out_dir: Some(out.clone()),
+        checkpoint_every: 1,
+        progress: false,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(model, tcfg).unwrap();
+    let err = t
+        .fit(&source(scenes, 32, 1, 0), &mut |_, _| Ok(BTreeMap::new()))
+        .err();
+    match err {
+        Some(TrainError::NonFinite { batch_desc, .. }) => assert!(batch_desc.contains(&bad_id)),
+        // The features may already reject the NaN scene (then no batch holds it): that is the
+        // data path's job and also fine, but then training must have finished.
+        Some(e) => panic!("unexpected error {e}"),
+        None => assert_eq!(t.state.epoch, 1),
+    }
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Takes a few minutes in a debug build; run with `cargo test -p ptr-tests --release -- --ignored`.
+#[test]
+#[ignore = "trains a small MTR for minutes; the fast loss test above covers learning in CI"]
+fn small_mtr_beats_constant_velocity_on_held_out_scenes() {
+    let train = s::scenes(160, 100);
+    let val = s::scenes(30, 200);
+    let sc = s::sample_config(128);
+    let cfg = MtrConfig::small();
+    let model: Mtr<B> = cfg.init(s::intention(&train, &sc, 64), &Default::default(), 0);
+    let tcfg = TrainerConfig {
+        epochs: 6,
+        lr: 1e-3,
+        progress: true,
+        ..TrainerConfig::default()
+    };
+    let mut t = Trainer::new(model, tcfg).unwrap();
+    t.fit(&source(train, 128, 4, 0), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    let m = evaluate_mtr(&t.model, &val, &sc, 8).unwrap();
+    let cv = evaluate_baseline(val.into_iter().map(Ok), Baseline::ConstantVelocity, false, false)
+        .unwrap()
+        .report;
+    eprintln!("model {:?}\ncv {:?}", m.average, cv.average);
+    assert!(m.average.min_ade < cv.average.min_ade);
+    let mr8 = |r: &ptr_models::metrics::MotionMetricsReport| {
+        let v: Vec<f64> = r
+            .breakdowns
+            .iter()
+            .filter(|(k, b)| k.ends_with("_15") && !b.is_empty())
+            .map(|(_, b)| b.miss_rate)
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    assert!(mr8(&m) < mr8(&cv), "8 s miss rate {} vs {}", mr8(&m), mr8(&cv));
+}
