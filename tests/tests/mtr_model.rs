@@ -21,8 +21,7 @@ fn full_config_has_65_8_m_parameters() {
         "full MTR has {n} parameters"
     );
     // Build it for real (plain CPU backend, seeded init) and count the allocated parameters.
-    let model: Mtr<CpuBackend<f32>> =
-        cfg.init(IntentionTable::fan(64), &Default::default(), 0);
+    let model: Mtr<CpuBackend<f32>> = cfg.init(IntentionTable::fan(64), &Default::default(), 0);
     assert_eq!(model.num_params(), n);
 }
 
@@ -93,7 +92,11 @@ fn every_parameter_of_a_tiny_mtr_gets_a_finite_nonzero_gradient() {
             _ => {}
         }
     }
-    assert!(bad.is_empty(), "parameters without a useful gradient:\n{}", bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "parameters without a useful gradient:\n{}",
+        bad.join("\n")
+    );
 }
 
 /// A hook set that overrides nothing (all trait defaults) but has its own type.
@@ -145,16 +148,27 @@ fn gradcheck_dynamic_map_collection_path() {
         let out = m.forward(&input);
         let l = &out.layers[1];
         let w = Tensor::<B, 4>::from_vec(
-            (0..l.trajs.numel()).map(|i| ((i * 7919) % 13) as f64 / 13.0 - 0.5).collect::<Vec<_>>(),
+            (0..l.trajs.numel())
+                .map(|i| ((i * 7919) % 13) as f64 / 13.0 - 0.5)
+                .collect::<Vec<_>>(),
             l.trajs.dims(),
             &dev,
         );
         l.trajs.mul(&w).sum().add(&l.scores.sum())
     };
     let targets = [
-        ("motion_decoder.motion_reg_heads.0.6.weight", [3usize, 5, 11]),
-        ("motion_decoder.map_decoder_layers.1.ca_kcontent_proj.weight", [0, 7, 40]),
-        ("motion_decoder.map_decoder_layers.1.ca_kpos_proj.weight", [1, 9, 30]),
+        (
+            "motion_decoder.motion_reg_heads.0.6.weight",
+            [3usize, 5, 11],
+        ),
+        (
+            "motion_decoder.map_decoder_layers.1.ca_kcontent_proj.weight",
+            [0, 7, 40],
+        ),
+        (
+            "motion_decoder.map_decoder_layers.1.ca_kpos_proj.weight",
+            [1, 9, 30],
+        ),
     ];
     let model = base.clone().require_grad();
     let grads = f(&model).backward();

@@ -23,7 +23,12 @@ fn tmpdir(name: &str) -> std::path::PathBuf {
     d
 }
 
-fn source(scenes: Vec<ptr_models::scenario::Scenario>, polylines: usize, bs: usize, seed: u64) -> MtrSource {
+fn source(
+    scenes: Vec<ptr_models::scenario::Scenario>,
+    polylines: usize,
+    bs: usize,
+    seed: u64,
+) -> MtrSource {
     MtrSource::new(
         scenes,
         s::sample_config(polylines),
@@ -85,12 +90,17 @@ fn resume_continues_with_identical_losses() {
     // 6 scenes, batch 2: 3 batches per epoch, 6 steps; interrupt after step 4 (mid-epoch 2).
     let full_dir = tmpdir("full");
     let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&full_dir, None)).unwrap();
-    full.fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| Ok(BTreeMap::new()))
-        .unwrap();
+    full.fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| {
+        Ok(BTreeMap::new())
+    })
+    .unwrap();
     let part_dir = tmpdir("part");
-    let mut first = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&part_dir, Some(4))).unwrap();
+    let mut first =
+        Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&part_dir, Some(4))).unwrap();
     first
-        .fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| Ok(BTreeMap::new()))
+        .fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| {
+            Ok(BTreeMap::new())
+        })
         .unwrap();
     assert_eq!(first.state.step, 4);
     drop(first);
@@ -168,9 +178,14 @@ fn small_mtr_beats_constant_velocity_on_held_out_scenes() {
     t.fit(&source(train, 128, 4, 0), &mut |_, _| Ok(BTreeMap::new()))
         .unwrap();
     let m = evaluate_mtr(&t.model, &val, &sc, 8).unwrap();
-    let cv = evaluate_baseline(val.into_iter().map(Ok), Baseline::ConstantVelocity, false, false)
-        .unwrap()
-        .report;
+    let cv = evaluate_baseline(
+        val.into_iter().map(Ok),
+        Baseline::ConstantVelocity,
+        false,
+        false,
+    )
+    .unwrap()
+    .report;
     eprintln!("model {:?}\ncv {:?}", m.average, cv.average);
     assert!(m.average.min_ade < cv.average.min_ade);
     let mr8 = |r: &ptr_models::metrics::MotionMetricsReport| {
@@ -182,5 +197,10 @@ fn small_mtr_beats_constant_velocity_on_held_out_scenes() {
             .collect();
         v.iter().sum::<f64>() / v.len() as f64
     };
-    assert!(mr8(&m) < mr8(&cv), "8 s miss rate {} vs {}", mr8(&m), mr8(&cv));
+    assert!(
+        mr8(&m) < mr8(&cv),
+        "8 s miss rate {} vs {}",
+        mr8(&m),
+        mr8(&cv)
+    );
 }
