@@ -83,8 +83,25 @@ fn every_parameter_of_a_tiny_mtr_gets_a_finite_nonzero_gradient() {
     let loss = mtr_loss(&out, &targets, &cfg.loss);
     assert!(loss.total.scalar_f64().is_finite());
     let grads = loss.total.backward();
+    // Structurally dead in MTR itself (the official model has the same): the first layer's query
+    // content is zeros, so the weights (not the biases) that only see it get a zero gradient; and
+    // `ca_qpos_proj` exists in every layer but only the first one uses it.
+    let mut dead: Vec<String> = ["sa_qcontent_proj", "sa_kcontent_proj", "sa_v_proj"]
+        .iter()
+        .map(|p| format!("motion_decoder.obj_decoder_layers.0.{p}.weight: all zero"))
+        .collect();
+    dead.push("motion_decoder.map_query_content_mlps.0.weight: all zero".into());
+    for branch in ["obj", "map"] {
+        for w in ["weight", "bias"] {
+            dead.push(format!(
+                "motion_decoder.{branch}_decoder_layers.1.ca_qpos_proj.{w}: no gradient"
+            ));
+        }
+    }
     let mut bad = Vec::new();
+    let mut checked = 0;
     for (path, g) in model.grads_host(&grads) {
+        checked += 1;
         match g {
             None => bad.push(format!("{path}: no gradient")),
             Some(g) if g.iter().any(|v| !v.is_finite()) => bad.push(format!("{path}: non-finite")),
@@ -92,10 +109,12 @@ fn every_parameter_of_a_tiny_mtr_gets_a_finite_nonzero_gradient() {
             _ => {}
         }
     }
-    assert!(
-        bad.is_empty(),
-        "parameters without a useful gradient:\n{}",
-        bad.join("\n")
+    bad.sort();
+    dead.sort();
+    assert!(checked > 100);
+    assert_eq!(
+        bad, dead,
+        "parameters without a useful gradient differ from MTR's dead set"
     );
 }
 

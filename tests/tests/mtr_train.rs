@@ -9,10 +9,11 @@ use std::collections::BTreeMap;
 
 use ptr_backend_cpu::CpuAutodiff;
 use ptr_models::features::batch::LoaderConfig;
+use ptr_models::features::batch::MtrBatch;
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::models::mtr::{Mtr, MtrConfig};
-use ptr_models::train::{evaluate_mtr, MtrSource, TrainError, Trainer, TrainerConfig};
+use ptr_models::train::{evaluate_mtr, BatchSource, MtrSource, TrainError, Trainer, TrainerConfig};
 use support::mtr as s;
 
 type B = CpuAutodiff<f32>;
@@ -83,6 +84,7 @@ fn resume_continues_with_identical_losses() {
         lr: 1e-3,
         seed: 5,
         max_steps,
+        log_every: 1,
         out_dir: Some(out.to_path_buf()),
         progress: false,
         ..TrainerConfig::default()
@@ -124,19 +126,36 @@ fn resume_continues_with_identical_losses() {
     let _ = std::fs::remove_dir_all(part_dir);
 }
 
+/// Wraps a source and poisons one feature of batch `bad` with a NaN.
+struct Poisoned(MtrSource, usize);
+
+impl BatchSource<MtrBatch> for Poisoned {
+    fn num_batches(&self, epoch: u64) -> usize {
+        self.0.num_batches(epoch)
+    }
+    fn batches(
+        &self,
+        epoch: u64,
+        start: usize,
+    ) -> Box<dyn Iterator<Item = Result<MtrBatch, String>> + '_> {
+        let bad = self.1;
+        Box::new(self.0.batches(epoch, start).enumerate().map(move |(i, b)| {
+            b.map(|mut b| {
+                if start + i == bad {
+                    b.obj_trajs.data.iter_mut().for_each(|v| *v = f32::NAN);
+                }
+                b
+            })
+        }))
+    }
+}
+
 #[test]
 fn non_finite_loss_stops_and_names_the_batch() {
-    let mut scenes = s::scenes(4, 13);
-    // Poison one scene's history: a NaN position of every track at the current step.
-    for t in &mut scenes[2].tracks {
-        if let Some(st) = t.states.get_mut(10) {
-            st.center_x = f64::NAN;
-        }
-    }
-    let bad_id = scenes[2].scenario_id.clone();
+    let scenes = s::scenes(3, 13);
     let sc = s::sample_config(32);
     let cfg = MtrConfig::tiny();
-    let model: Mtr<B> = cfg.init(s::intention(&scenes[..2], &sc, 16), &Default::default(), 0);
+    let model: Mtr<B> = cfg.init(s::intention(&scenes, &sc, 16), &Default::default(), 0);
     let out = tmpdir("nan");
     let tcfg = TrainerConfig {
         epochs: 1,
@@ -145,17 +164,24 @@ fn non_finite_loss_stops_and_names_the_batch() {
         progress: false,
         ..TrainerConfig::default()
     };
+    let src = Poisoned(source(scenes, 32, 1, 0), 1);
+    let first_batch_ids = src.0.batches(0, 1).next().unwrap().unwrap().scenario_ids;
     let mut t = Trainer::new(model, tcfg).unwrap();
-    let err = t
-        .fit(&source(scenes, 32, 1, 0), &mut |_, _| Ok(BTreeMap::new()))
-        .err();
-    match err {
-        Some(TrainError::NonFinite { batch_desc, .. }) => assert!(batch_desc.contains(&bad_id)),
-        // The features may already reject the NaN scene (then no batch holds it): that is the
-        // data path's job and also fine, but then training must have finished.
-        Some(e) => panic!("unexpected error {e}"),
-        None => assert_eq!(t.state.epoch, 1),
+    match t.fit(&src, &mut |_, _| Ok(BTreeMap::new())) {
+        Err(TrainError::NonFinite {
+            batch,
+            batch_desc,
+            step,
+            ..
+        }) => {
+            assert_eq!((batch, step), (1, 1));
+            assert!(batch_desc.contains(&first_batch_ids[0]), "{batch_desc}");
+        }
+        other => panic!("expected a non-finite loss error, got {other:?}"),
     }
+    // The last good checkpoint (after step 1) is the one on disk.
+    let latest = std::fs::read_to_string(out.join("checkpoints/LATEST")).unwrap();
+    assert_eq!(latest.trim(), "ckpt-000000001");
     let _ = std::fs::remove_dir_all(out);
 }
 
