@@ -24,6 +24,11 @@ fn same_seed_same_scenario_and_bytes() {
     let cfg = SynthConfig::default();
     assert_eq!(generate(&cfg, 7), generate(&cfg, 7));
     assert_ne!(generate(&cfg, 7).scenario_id, generate(&cfg, 8).scenario_id);
+    // The light configuration is valid too, with fewer agents on average.
+    let light: Vec<Scenario> = generate_dataset(&SynthConfig::light(), 8, 1);
+    light.iter().for_each(|s| s.validate().unwrap());
+    let n = |v: &[Scenario]| v.iter().map(|s| s.tracks.len()).sum::<usize>();
+    assert!(n(&light) < n(&generate_dataset(&cfg, 8, 1)));
     let (a, b) = (tmpdir("det-a"), tmpdir("det-b"));
     let pa = write_dataset(&a, &cfg, 5, 3, 2).unwrap();
     let pb = write_dataset(&b, &cfg, 5, 3, 2).unwrap();
@@ -339,4 +344,34 @@ fn inside(poly: &[MapPoint], x: f64, y: f64) -> bool {
         }
     }
     c
+}
+
+#[test]
+fn vehicles_do_not_overlap() {
+    // Centres of two vehicles/cyclists closer than 90 % of their mean width means overlapping boxes
+    // whatever their orientation. Allow at most 1 in 100k pairs (the traffic rules are heuristics).
+    let (mut pairs, mut bad) = (0usize, 0usize);
+    for s in set(32, 44) {
+        for k in 0..NUM_STEPS {
+            let v: Vec<&ObjectState> = s
+                .tracks
+                .iter()
+                .filter(|t| t.object_type != ObjectType::Pedestrian)
+                .filter_map(|t| t.valid_state(k))
+                .collect();
+            for i in 0..v.len() {
+                for j in i + 1..v.len() {
+                    pairs += 1;
+                    let d = (v[i].center_x - v[j].center_x).hypot(v[i].center_y - v[j].center_y);
+                    if d < 0.45 * (v[i].width + v[j].width) as f64 {
+                        bad += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        pairs > 100_000 && (bad as f64) < 1e-5 * pairs as f64,
+        "{bad} overlapping of {pairs} pairs"
+    );
 }

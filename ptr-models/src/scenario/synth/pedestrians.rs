@@ -58,7 +58,7 @@ impl Pedestrian {
             sway_phase: rng.range(0.0, std::f64::consts::TAU),
             pos: V2::default(),
             last_pos: V2::default(),
-            heading: rng.range(-3.14, 3.14),
+            heading: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
             track: None,
         };
         let arm = &net.nodes[sw.node].arms[sw.arm];
@@ -71,15 +71,14 @@ impl Pedestrian {
             let start = sw.path.point_at(d0);
             let corner = sw.path.point_at(0.0);
             let other_w = if sw.side > 0.0 {
-                arm.out_lanes.len()
+                arm.curb_right()
             } else {
-                arm.in_lanes.len()
-            } as f64
-                * arm.lane_width;
+                arm.curb_left()
+            };
             let node = &net.nodes[sw.node];
             let across = node.pos + arm.dir * (node.setback - 2.5)
                 - arm.dir.perp() * (sw.side * (other_w + SIDEWALK_OFFSET));
-            let beyond = across + arm.dir * 30.0;
+            let beyond = across + arm.dir * len.min(30.0);
             p.path = Path::new(rounded(&[start, corner, across, beyond], 2.0));
             let curb = d0 + SIDEWALK_OFFSET - 0.7;
             let cross_end = d0 + (across - corner).norm() - (SIDEWALK_OFFSET - 0.7);
@@ -87,12 +86,18 @@ impl Pedestrian {
             p.s = 0.0;
             p.v = v_des * rng.range(0.7, 1.0);
         } else {
-            // Walk along the sidewalk, either way.
+            // Walk along the sidewalk, either way, without leaving it.
             let s0 = rng.range(0.0, len);
-            let dir = if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let a = sw.path.point_at(s0);
-            let t = sw.path.tangent_at(s0) * dir;
-            p.path = Path::new(vec![a, a + t * 40.0]);
+            let mut dir = if rng.chance(0.5) { 1.0 } else { -1.0 };
+            if (if dir > 0.0 { len - s0 } else { s0 }) < 8.0 {
+                dir = -dir;
+            }
+            let end = if dir > 0.0 {
+                (s0 + 40.0).min(len)
+            } else {
+                (s0 - 40.0).max(0.0)
+            };
+            p.path = Path::new(vec![sw.path.point_at(s0), sw.path.point_at(end)]);
             p.v = v_des * rng.range(0.7, 1.0);
         }
         p.update_pose(0.0);
