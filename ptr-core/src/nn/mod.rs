@@ -22,17 +22,19 @@ pub mod transformer;
 pub use attention::{MhaConfig, MultiHeadAttention};
 pub use batch_norm::{BatchNorm1d, BatchNormConfig};
 pub use conditional_attention::{
-    ConditionalCrossAttention, ConditionalCrossAttentionConfig, CrossKeys,
+    ConditionalCrossAttention, ConditionalCrossAttentionConfig, CrossKeys, ProjectedAttention,
 };
 pub use dropout::Dropout;
 pub use embedding::{Embedding, EmbeddingConfig};
 pub use layer_norm::{LayerNorm, LayerNormConfig};
 pub use linear::{Linear, LinearConfig};
-pub use local::{gather_attention, knn_neighbours};
+pub use local::{gather_attention, knn_grid, knn_neighbours};
 pub use loss::Reduction;
 pub use mlp::{Mlp, MlpConfig};
 pub use module::{join_path, Mode, Module, ParamVisitor, ParamVisitorMut};
 pub use param::{AutodiffModule, Buffer, Param};
 pub use polyline::{PolylineEncoder, PolylineEncoderConfig};
 pub use position::sine_embed;
-pub use transformer::{Attend, Encoder, EncoderConfig, EncoderLayer, EncoderLayerConfig};
+pub use transformer::{
+    Activation, Attend, Encoder, EncoderConfig, EncoderLayer, EncoderLayerConfig,
+};
