@@ -13,13 +13,22 @@
 //! Every layer owns `ca_qpos_proj` (as in MTR, whose parameter count includes it), even though only
 //! the first layer uses it. Parameter names are the official state_dict names.
 
-use ptr_core::nn::conditional_attention::CrossAttnOut;
 use ptr_core::nn::{
     gather_attention, CrossKeys, Dropout, LayerNorm, LayerNormConfig, Linear, LinearConfig, Param,
 };
 use ptr_core::prelude::*;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
+
+/// An attention core's output projection (path `<name>.out_proj`) and its weight dropout; the
+/// q/k/v projections live in the layer (DAB-DETR's MultiheadAttention without in-projection).
+#[derive(Clone, Debug)]
+pub struct CrossAttnOut<B: Backend> {
+    pub out_proj: Linear<B>,
+    pub dropout: Dropout,
+}
+
+ptr_core::impl_module!(CrossAttnOut { out_proj, dropout });
 
 /// Which keys each query attends to in the cross-attention (re-export of `ptr_core::nn::CrossKeys`).
 pub type DecoderKeys<'a, B> = CrossKeys<'a, B>;
