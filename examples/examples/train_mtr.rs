@@ -224,7 +224,15 @@ fn draw(
                         .collect()
                 })
                 .collect(),
-            scores: p.modes.iter().map(|m| m.0).collect(),
+            // Opacity by score relative to the best mode (softmax scores over 64 queries are small).
+            scores: {
+                let top = p
+                    .modes
+                    .iter()
+                    .map(|m| m.0)
+                    .fold(f32::MIN_POSITIVE, f32::max);
+                p.modes.iter().map(|m| m.0 / top).collect()
+            },
         });
         if i == 0 {
             opts.focus_track = Some(track);

@@ -63,7 +63,7 @@ impl DecoderLayerConfig {
     pub fn init<B: Backend>(&self, device: &B::Device, rng: &mut StdRng) -> DecoderLayer<B> {
         let d = self.d_model;
         assert!(
-            self.n_heads > 0 && d % self.n_heads == 0,
+            self.n_heads > 0 && d.is_multiple_of(self.n_heads),
             "DecoderLayerConfig: d_model {d} not divisible by n_heads {}",
             self.n_heads
         );

@@ -300,7 +300,7 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 window.1 += scenes;
                 window.2 += 1;
                 let every = self.config.log_every.max(1);
-                if self.state.step % every == 0 || bi + 1 == nb {
+                if self.state.step.is_multiple_of(every) || bi + 1 == nb {
                     let dt = window.0.elapsed().as_secs_f64().max(1e-9);
                     let sps = window.1 as f64 / dt;
                     scalars.insert("lr".into(), lr);
@@ -318,7 +318,7 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                     window = (Instant::now(), 0, 0);
                 }
                 if self.config.checkpoint_every > 0
-                    && self.state.step % self.config.checkpoint_every == 0
+                    && self.state.step.is_multiple_of(self.config.checkpoint_every)
                 {
                     self.checkpoint()?;
                 }
@@ -337,7 +337,7 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 self.state.batch_in_epoch = 0;
                 let e = self.state.epoch;
                 if self.config.eval_every > 0
-                    && (e % self.config.eval_every == 0 || e == self.config.epochs)
+                    && (e.is_multiple_of(self.config.eval_every) || e == self.config.epochs)
                 {
                     self.last_eval =
                         eval(&self.model, e).map_err(|msg| TrainError::Eval { epoch: e, msg })?;
