@@ -156,3 +156,22 @@ pub fn mtr_loss<B: Backend>(
     scalars.insert("loss".into(), total.scalar_f64());
     MtrLossOutput { total, scalars }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn positive_mode_is_the_intention_point_nearest_the_goal() {
+        // Two agents, three points each.
+        let pts = [
+            0.0, 0.0, 10.0, 0.0, 0.0, 10.0, 5.0, 5.0, -5.0, 0.0, 20.0, 20.0,
+        ];
+        let goals = [Some([9.0, 1.0]), Some([-4.0, 1.0])];
+        assert_eq!(positive_modes(&goals, &pts, 3), vec![1, 1]);
+        assert_eq!(
+            positive_modes(&[None, Some([19.0, 19.0])], &pts, 3),
+            vec![0, 2]
+        );
+    }
+}
