@@ -115,7 +115,7 @@ impl MtrConfig {
         }
     }
 
-    /// A CPU setting (about 1.2 M parameters): d 64 / 128, 2 + 2 layers, 4 heads, k = 16,
+    /// A CPU setting (1.81 M parameters): d 64 / 128, 2 + 2 layers, 4 heads, k = 16,
     /// 64 + 32 collected polylines, no dropout.
     pub fn small() -> Self {
         let mut c = Self::full();
@@ -136,7 +136,7 @@ impl MtrConfig {
         c
     }
 
-    /// A test setting (tens of thousands of parameters): d 16 / 32, 1 + 2 layers, 2 heads,
+    /// A test setting (a few hundred thousand parameters at most): d 16 / 32, 1 + 2 layers, 2 heads,
     /// k = 8, 16 + 8 collected polylines, 16 intention points.
     pub fn tiny() -> Self {
         let mut c = Self::full();
