@@ -73,8 +73,8 @@ struct Args {
     lr: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Map polylines per center agent (MTR: 768).
-    #[arg(long, default_value_t = 256)]
+    /// Map polylines per center agent (MTR: 768; 64 keeps a CPU step about 6x cheaper than 256).
+    #[arg(long, default_value_t = 64)]
     polylines: usize,
     /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
     #[arg(long)]
