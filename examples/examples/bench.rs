@@ -10,7 +10,19 @@
 //! backward of `y.sum()` w.r.t. the input and every parameter. `examples/bench_reference.py` times
 //! PyTorch on the same shapes.
 
-use ptr_backend_cpu::{CpuAutodiff, CpuBackend};
+/// The benchmarked backend, chosen by cargo feature: the CPU backend by default, wgpu with
+/// `--features wgpu`.
+#[cfg(not(feature = "wgpu"))]
+type Fwd = ptr_backend_cpu::CpuBackend<f32>;
+#[cfg(feature = "wgpu")]
+type Fwd = ptr_backend_wgpu::WgpuBackend;
+/// The same backend under autodiff, for forward+backward timings.
+type Bwd = Autodiff<Fwd>;
+
+/// Waits for queued device work so that GPU timings measure execution, not queueing.
+fn sync() {
+    Fwd::sync(&Default::default());
+}
 use ptr_core::prelude::*;
 use ptr_core::testing::lcg_values;
 use serde_json::{Map, Value};
@@ -18,7 +30,30 @@ use std::time::Instant;
 
 type Section = (&'static str, fn(&mut Map<String, Value>));
 
-const SECTIONS: &[Section] = &[("matmul", bench_matmul), ("encoder", bench_encoder)];
+const SECTIONS: &[Section] = &[
+    ("matmul", bench_matmul),
+    ("encoder", bench_encoder),
+    ("data", bench_data),
+    ("features", bench_features),
+];
+
+/// Inserts `(key, value)` pairs measured by a library bench function.
+fn insert_all(out: &mut Map<String, Value>, pairs: Vec<(String, f64)>) {
+    for (k, v) in pairs {
+        out.insert(k, Value::from(v));
+    }
+}
+
+/// WOMD decode and synthetic-world generation (`ptr_examples::bench_data`).
+fn bench_data(out: &mut Map<String, Value>) {
+    insert_all(out, ptr_examples::bench_data::bench_womd_decode());
+    insert_all(out, ptr_examples::bench_data::bench_synth());
+}
+
+/// MTR featurisation of the shared real scenario (`ptr_examples::bench_features`).
+fn bench_features(out: &mut Map<String, Value>) {
+    insert_all(out, ptr_examples::bench_features::bench_mtr_features());
+}
 
 const WARMUP: usize = 2;
 const RUNS: usize = 5;
@@ -53,7 +88,7 @@ fn rand_tensor<B: Backend, const D: usize>(
 }
 
 fn bench_matmul(out: &mut Map<String, Value>) {
-    type B = CpuBackend<f32>;
+    type B = Fwd;
     for n in [256usize, 1024] {
         let a = rand_tensor::<B, 2>([n, n], 1, 1.0);
         let b = rand_tensor::<B, 2>([n, n], 2, 1.0);
@@ -63,6 +98,7 @@ fn bench_matmul(out: &mut Map<String, Value>) {
             for _ in 0..reps {
                 std::hint::black_box(a.matmul(&b));
             }
+            sync();
         }) / reps as f64;
         let gflops = 2.0 * (n as f64).powi(3) / (ms * 1e-3) / 1e9;
         out.insert(format!("matmul_{n}_gflops"), Value::from(round2(gflops)));
@@ -162,22 +198,24 @@ const N_PARAMS: usize = 12;
 fn bench_encoder(out: &mut Map<String, Value>) {
     let (d, heads, ffn) = (256, 8, 1024);
     for (bs, n) in [(8usize, 256usize), (4, 1024)] {
-        let fwd_layer = Layer::<CpuBackend<f32>>::new(d, ffn, heads);
-        let src = rand_tensor::<CpuBackend<f32>, 3>([bs, n, d], 3, 1.0);
+        let fwd_layer = Layer::<Fwd>::new(d, ffn, heads);
+        let src = rand_tensor::<Fwd, 3>([bs, n, d], 3, 1.0);
         let fwd = median_ms(|| {
             std::hint::black_box(fwd_layer.forward(&src));
+            sync();
         });
         out.insert(
             format!("encoder_layer_fwd_ms_B{bs}_N{n}_D{d}"),
             Value::from(round2(fwd)),
         );
 
-        let layer = Layer::<CpuAutodiff<f32>>::new(d, ffn, heads).require_grad();
-        let src = rand_tensor::<CpuAutodiff<f32>, 3>([bs, n, d], 3, 1.0).require_grad();
+        let layer = Layer::<Bwd>::new(d, ffn, heads).require_grad();
+        let src = rand_tensor::<Bwd, 3>([bs, n, d], 3, 1.0).require_grad();
         let mut n_grads = 0;
         let fb = median_ms(|| {
             let grads = layer.forward(&src).sum().backward();
             n_grads = grads.len();
+            sync();
         });
         assert_eq!(
             n_grads,
@@ -203,7 +241,18 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .cloned();
     let mut out = Map::new();
-    out.insert("backend".into(), Value::from(CpuBackend::<f32>::name()));
+    out.insert("backend".into(), Value::from(Fwd::name()));
+    #[cfg(feature = "wgpu")]
+    {
+        if let Err(e) = ptr_backend_wgpu::try_init() {
+            eprintln!("bench: {e}");
+            std::process::exit(2);
+        }
+        out.insert(
+            "adapter".into(),
+            Value::from(ptr_backend_wgpu::adapter_name()),
+        );
+    }
     let threads = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);

@@ -3,6 +3,10 @@
 //! expected miss rate, mAP, minADE/minFDE, type priorities and validation errors. Tolerances are the
 //! upstream tests' (1e-4 for ADE/FDE; exact for rates and APs, which are ratios of small integers).
 
+// The test vectors are copied with the upstream fixture's literal values (0.78539816, 3.14159), which
+// are not exactly the std constants: keep them as written.
+#![allow(clippy::approx_constant)]
+
 use ptr_models::metrics::motion::MetricsStats;
 use ptr_models::metrics::report::MotionMetricsReport;
 use ptr_models::metrics::{

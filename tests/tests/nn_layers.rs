@@ -114,7 +114,7 @@ fn init_follows_pytorch_defaults() {
     let e = EmbeddingConfig::new(4, 3)
         .with_padding_idx(2)
         .init::<Cpu>(&dev(), &mut rng(3));
-    assert_eq!(e.weight.val().slice(&[2..3]).to_vec_f64(), vec![0.0; 3]);
+    assert_eq!(e.weight.val().narrow(0, 2, 1).to_vec_f64(), vec![0.0; 3]);
 }
 
 #[test]
