@@ -11,6 +11,7 @@
 //! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
 //! - `--quick` about two minutes of training, ending with one JSON line
 //!   `{"model": {...}, "constant_velocity": {...}}` of the `average` metrics.
+//! - `--features wgpu` (a cargo feature) trains on the wgpu backend instead of the CPU one.
 
 use std::collections::BTreeMap;
 use std::error::Error;
@@ -18,7 +19,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Parser;
-use ptr_backend_cpu::CpuAutodiff;
 use ptr_core::nn::Module;
 use ptr_models::features::batch::LoaderConfig;
 use ptr_models::features::intention_points::{EndpointCollector, IntentionPoints};
@@ -35,7 +35,12 @@ use ptr_models::viz::{build_scene, PredictedModes, SceneOptions};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
-type B = CpuAutodiff<f32>;
+/// The training backend, chosen by cargo feature: the CPU backend by default, wgpu with
+/// `--features wgpu` (autodiff on top of either).
+#[cfg(not(feature = "wgpu"))]
+type B = ptr_backend_cpu::CpuAutodiff<f32>;
+#[cfg(feature = "wgpu")]
+type B = ptr_core::autodiff::Autodiff<ptr_backend_wgpu::WgpuBackend>;
 
 #[derive(Parser, Debug)]
 #[command(about = "Train MTR and compare it with constant velocity")]
