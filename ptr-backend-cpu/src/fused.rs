@@ -196,7 +196,6 @@ pub fn layer_norm_backward<E: CpuFloat>(
     }
     let eps = E::from_f64_lossy(eps);
     let (xd, gd) = (x.data(), g.data());
-    let nrows = xd.len() / d;
     let inv_d = E::one() / E::from_f64_lossy(d as f64);
     // One task per block of rows; each returns its dgamma and dbeta partial sums.
     let block = (PAR_MIN / d).max(1);
@@ -236,7 +235,6 @@ pub fn layer_norm_backward<E: CpuFloat>(
             (dg, db)
         })
         .collect();
-    let _ = nrows;
     let (dgamma, dbeta) = if gamma.is_some() {
         let mut dg = vec![E::zero(); d];
         let mut db = vec![E::zero(); d];

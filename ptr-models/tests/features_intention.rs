@@ -138,3 +138,26 @@ fn shipped_synthetic_default_is_plausible() {
         .fold(0.0, f32::max);
     assert!(ped < veh);
 }
+
+#[test]
+fn bad_intention_point_files_give_errors_naming_the_file_and_set() {
+    let good = serde_json::to_value(IntentionPoints::synthetic_default()).unwrap();
+
+    // Not JSON at all.
+    let e = IntentionPoints::from_json("{ not json", "bad.json").unwrap_err();
+    assert!(e.to_string().starts_with("bad.json:"), "{e}");
+
+    // A set with the wrong number of points.
+    let mut short = good.clone();
+    let sets = short["per_type"].as_object_mut().unwrap();
+    let (name, pts) = sets.iter_mut().next().unwrap();
+    let name = name.clone();
+    pts.as_array_mut().unwrap().pop();
+    let e = IntentionPoints::from_json(&short.to_string(), "short.json").unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("short.json") && msg.contains(&name), "{msg}");
+
+    // A missing file.
+    let e = IntentionPoints::load(std::path::Path::new("/nonexistent/ip.json")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/ip.json"), "{e}");
+}

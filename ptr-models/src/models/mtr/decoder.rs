@@ -305,7 +305,6 @@ impl<B: Backend> MtrDecoder<B> {
             wp_steps = t;
             layers.push(LayerPrediction { scores, trajs });
         }
-        let _ = dm;
         MtrOutput {
             layers,
             dense_trajs,
