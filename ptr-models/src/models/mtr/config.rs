@@ -161,10 +161,32 @@ impl MtrConfig {
         c
     }
 
-    /// `full`, `small` or `tiny`.
+    /// The configuration of the official MTR oracle (`shared/data/mtr/README.md` section 2): the
+    /// yaml's `full` with the nine MODEL fields changed (encoder d 64, agent/map PointNet 64/32,
+    /// 2 + 2 layers, 4 heads, decoder d 128 / map 64). Everything else, dropout 0.1 and the
+    /// 256 + 128 collected polylines included, is the yaml's; 1,805,714 parameters. Loads
+    /// `mtr_small_seed0.safetensors` and official checkpoints of that shape.
+    pub fn official_small() -> Self {
+        let mut c = Self::full();
+        c.name = "official-small".into();
+        c.encoder.num_channel_in_mlp_agent = 64;
+        c.encoder.num_channel_in_mlp_map = 32;
+        c.encoder.d_model = 64;
+        c.encoder.num_attn_layers = 2;
+        c.encoder.num_attn_head = 4;
+        c.decoder.d_model = 128;
+        c.decoder.map_d_model = 64;
+        c.decoder.num_decoder_layers = 2;
+        c.decoder.num_attn_head = 4;
+        c.loss.official_cls_sum = true;
+        c
+    }
+
+    /// `full`, `official-small`, `small` or `tiny`.
     pub fn named(name: &str) -> Option<Self> {
         match name {
             "full" => Some(Self::full()),
+            "official-small" => Some(Self::official_small()),
             "small" => Some(Self::small()),
             "tiny" => Some(Self::tiny()),
             _ => None,

@@ -36,6 +36,45 @@ pub struct MtrOutput<B: Backend> {
     pub intention_points: Tensor<B, 3>,
 }
 
+/// Intermediate tensors of one decoder layer (for parity checks against the official code).
+#[derive(Clone, Debug)]
+pub struct LayerTrace<B: Backend> {
+    /// `[b, k, d]` agent-branch output (`obj_decoder_layers[l]`).
+    pub obj_query_feature: Tensor<B, 3>,
+    /// `[b, k, map_d]` map-branch output.
+    pub map_query_feature: Tensor<B, 3>,
+    /// `[b, k, d]` the fusion MLP's output (new query content).
+    pub query_content: Tensor<B, 3>,
+    /// `[b, k, n_base + n_way]` the collected map indices (`-1` = none), row-major.
+    pub map_collected_idxs: Vec<i64>,
+}
+
+/// Intermediate tensors of a decoder forward ([`MtrDecoder::forward_traced`]).
+#[derive(Clone, Debug)]
+pub struct DecoderTrace<B: Backend> {
+    /// `[b, k, d]` the static intention query (query position of every layer).
+    pub intention_query: Option<Tensor<B, 3>>,
+    /// `[b, no, d]` agent features after the dense-future fusion (agent cross-attention memory).
+    pub obj_feature_fused: Option<Tensor<B, 3>>,
+    pub layers: Vec<LayerTrace<B>>,
+}
+
+impl<B: Backend> DecoderTrace<B> {
+    pub fn new() -> Self {
+        DecoderTrace {
+            intention_query: None,
+            obj_feature_fused: None,
+            layers: Vec::new(),
+        }
+    }
+}
+
+impl<B: Backend> Default for DecoderTrace<B> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct MtrDecoder<B: Backend> {
     pub in_proj_center_obj: Mlp<B>,
@@ -178,6 +217,18 @@ impl<B: Backend> MtrDecoder<B> {
         default_points: Tensor<B, 3>,
         hooks: &H,
     ) -> MtrOutput<B> {
+        self.forward_traced(input, scene, default_points, hooks, None)
+    }
+
+    /// [`forward`](Self::forward), also recording intermediate tensors into `trace`.
+    pub fn forward_traced<H: MtrHooks<B>>(
+        &self,
+        input: &MtrInput<B>,
+        scene: &EncodedScene<B>,
+        default_points: Tensor<B, 3>,
+        hooks: &H,
+        mut trace: Option<&mut DecoderTrace<B>>,
+    ) -> MtrOutput<B> {
         let cfg = &self.config.decoder;
         let (dd, dm, t) = (cfg.d_model, cfg.map_d_model, cfg.num_future_frames);
         let device = scene.center_objects_feature.device();
@@ -212,6 +263,10 @@ impl<B: Backend> MtrDecoder<B> {
         );
         let points = init.intention_points;
         let intention_query = self.intention_query_mlps.forward(&sine_embed(&points, dd));
+        if let Some(tr) = trace.as_deref_mut() {
+            tr.intention_query = Some(intention_query.clone());
+            tr.obj_feature_fused = Some(obj_feat.clone());
+        }
         let map_query_pos = match &self.map_query_embed_mlps {
             Some(l) => l.forward(&intention_query),
             None => intention_query.clone(),
@@ -267,7 +322,7 @@ impl<B: Backend> MtrDecoder<B> {
                 n_way,
             );
             let idx = merge_map_indices(&base, &way, b, k, n_base, n_way);
-            let idx = IntTensor::from_vec(idx, [b, k, n_base + n_way], &device);
+            let idx_t = IntTensor::from_vec(idx.clone(), [b, k, n_base + n_way], &device);
             let map_content = match self.map_query_content_mlps.get(l) {
                 Some(m) => m.forward(&query_content),
                 None => query_content.clone(),
@@ -278,10 +333,11 @@ impl<B: Backend> MtrDecoder<B> {
                 &sine_embed(&dynamic_center, dm),
                 &map_feat,
                 &map_pos_embed,
-                CrossKeys::Indexed(&idx),
+                CrossKeys::Indexed(&idx_t),
                 is_first,
             );
             // Extra branch (hooks), then fusion.
+            let traced = trace.is_some().then(|| (obj_q.clone(), map_q.clone()));
             let mut parts = vec![center_k.clone(), obj_q, map_q];
             if let Some(x) = hooks.extra_branch(&BranchInput {
                 layer: l,
@@ -299,6 +355,14 @@ impl<B: Backend> MtrDecoder<B> {
             let trajs: Tensor<B, 4> = self.motion_reg_heads[l]
                 .forward(&query_content)
                 .reshape([b, k, t, 7]);
+            if let (Some(tr), Some((o, m))) = (trace.as_deref_mut(), traced) {
+                tr.layers.push(LayerTrace {
+                    obj_query_feature: o,
+                    map_query_feature: m,
+                    query_content: query_content.clone(),
+                    map_collected_idxs: idx,
+                });
+            }
             let pred_xy = trajs.narrow(3, 0, 2);
             dynamic_center = pred_xy.narrow(2, t - 1, 1).reshape([b, k, 2]);
             waypoints = pred_xy.to_vec_f32();

@@ -4,7 +4,9 @@
 //!
 //! - `config`: serde config with the paper's `full` setting (65.78 M parameters) and CPU settings;
 //! - `input`: batch tensors; `encoder`, `decoder`: the network; `hooks`: the extension seams;
-//! - `inference`: softmax, endpoint NMS to 6 modes, world frame, official submission.
+//! - `inference`: softmax, endpoint NMS to 6 modes, world frame, official submission;
+//! - `official`: official state_dicts and `input.*` tensors; `trace`: outputs under the official
+//!   tensor names (parity with the official code, `shared/data/mtr/README.md`).
 //!
 //! Parameter paths are the official state_dict's (`context_encoder.agent_polyline_encoder...`,
 //! `motion_decoder.obj_decoder_layers.3.ca_qcontent_proj.weight`, ...).
@@ -15,9 +17,11 @@ pub mod encoder;
 pub mod hooks;
 pub mod inference;
 pub mod input;
+pub mod official;
+pub mod trace;
 
 pub use config::{MtrConfig, MtrDecoderConfig, MtrEncoderConfig, MtrLossConfig};
-pub use decoder::{LayerPrediction, MtrDecoder, MtrOutput};
+pub use decoder::{DecoderTrace, LayerPrediction, LayerTrace, MtrDecoder, MtrOutput};
 pub use encoder::{EncodedScene, MtrEncoder, TokenSet};
 pub use hooks::{BranchInput, MtrHooks, NoHooks, QueryInit};
 pub use inference::{final_predictions, nms_top_modes, to_submission, to_world, FinalPrediction};
