@@ -178,3 +178,153 @@ fn fixed_pedestrian_flag_on_the_real_scenario() {
             && s.obj_trajs_future_state.all_finite()
     );
 }
+
+/// The tensor file `ptr features` writes (`sample_to_official_tensors`), against every `input.*`
+/// tensor of the fixture, with and without the official pedestrian-flag typo.
+///
+/// Ordering freedom: agents keep the scenario's track order (objects without a valid past dropped),
+/// as MTR. Polylines are ordered by the distance of their center to the point 30 m ahead; MTR's
+/// `topk` ranks world-frame centers, ours agent-frame ones, so polylines whose distances differ by
+/// less than float32 rounding of world coordinates (< 1e-3 m; several such pairs exist in this
+/// scenario) could come out swapped. `polyline_order` normalises that: a polyline that does not
+/// match its position must match one within 8 positions whose distance differs by < 1e-3 m.
+#[test]
+fn official_tensor_file_matches_fixture() {
+    use ptr_core::record::read_safetensors;
+    use ptr_models::models::mtr::official::sample_to_official_tensors;
+    let (Some(womd), Some(mtr)) = (
+        require_fixture("womd/motion_data_one_scenario.tfrecord"),
+        require_fixture("mtr/637f20cafde22ff8_small.safetensors"),
+    ) else {
+        return;
+    };
+    let scen = read_scenarios(&womd).unwrap().remove(0);
+    let fx = read_safetensors(&mtr).unwrap();
+    for typo in [true, false] {
+        let cfg = MtrFeatureConfig {
+            compat_official_typo: typo,
+            ..Default::default()
+        };
+        let ours = sample_to_official_tensors(&build_mtr_sample(&scen, &cfg).unwrap());
+        let want_keys: Vec<&String> = fx
+            .tensors
+            .keys()
+            .filter(|k| k.starts_with("input."))
+            .collect();
+        assert_eq!(
+            ours.tensors.keys().collect::<Vec<_>>(),
+            want_keys,
+            "the same input.* names"
+        );
+        let perm = polyline_order(&ours, &fx);
+        for (name, t) in &ours.tensors {
+            let w = fx.get(name).unwrap();
+            assert_eq!(t.shape, w.shape, "{name}: shape");
+            assert_eq!(
+                std::mem::discriminant(&t.data),
+                std::mem::discriminant(&w.data),
+                "{name}: dtype"
+            );
+            let (mut g, want) = (t.to_f64(), w.to_f64());
+            if name.starts_with("input.map_polylines") {
+                g = permute_dim1(&g, &t.shape, &perm);
+            }
+            let mut worst = 0.0f64;
+            for (i, (&a, &b)) in g.iter().zip(&want).enumerate() {
+                // Channel 7 of obj_trajs is the pedestrian flag, checked below.
+                if name == "input.obj_trajs" && i % 29 == 7 {
+                    continue;
+                }
+                worst = worst.max((a - b).abs() / (2e-5 + 2e-5 * b.abs()));
+            }
+            assert!(worst <= 1.0, "{name} (typo {typo}): {worst} of tolerance");
+        }
+        // The pedestrian flag: always 0 in MTR (and with the typo); without it, 1 exactly at the
+        // valid steps of pedestrians.
+        let (g, w) = (
+            ours.get("input.obj_trajs").unwrap().to_f64(),
+            fx.get("input.obj_trajs").unwrap().to_f64(),
+        );
+        let mask = fx.get("input.obj_trajs_mask").unwrap().to_f64();
+        let types = fx.get("input.obj_types").unwrap().to_i64();
+        let (no, th) = (types.len(), 11);
+        let mut flagged = 0;
+        for (row, &m) in mask.iter().enumerate() {
+            let obj = (row / th) % no;
+            assert_eq!(w[row * 29 + 7], 0.0, "MTR never sets the pedestrian flag");
+            let want = if !typo && m != 0.0 && types[obj] == 2 {
+                1.0
+            } else {
+                0.0
+            };
+            assert_eq!(
+                g[row * 29 + 7],
+                want,
+                "pedestrian flag at row {row} (typo {typo})"
+            );
+            flagged += (want == 1.0) as usize;
+        }
+        assert!(typo || flagged > 0, "some pedestrian steps carry the flag");
+    }
+}
+
+/// For each of our polylines (per center agent), the fixture polyline it equals (see above).
+fn polyline_order(
+    ours: &ptr_core::record::TensorFile,
+    fx: &ptr_core::record::TensorFile,
+) -> Vec<usize> {
+    let (g, w) = (
+        ours.get("input.map_polylines").unwrap(),
+        fx.get("input.map_polylines").unwrap(),
+    );
+    let (b, nm) = (w.shape[0], w.shape[1]);
+    let per = w.shape[2] * w.shape[3];
+    let (gv, wv) = (g.to_f64(), w.to_f64());
+    let centers = fx.get("input.map_polylines_center").unwrap().to_f64();
+    let dist = |i: usize| (centers[3 * i] - 30.0).hypot(centers[3 * i + 1]);
+    let same = |i: usize, j: usize| {
+        gv[i * per..(i + 1) * per]
+            .iter()
+            .zip(&wv[j * per..(j + 1) * per])
+            .all(|(a, b)| (a - b).abs() <= 2e-5 + 2e-5 * b.abs())
+    };
+    let mut perm = Vec::with_capacity(b * nm);
+    for s in 0..b {
+        for p in 0..nm {
+            let i = s * nm + p;
+            if same(i, i) {
+                perm.push(p);
+                continue;
+            }
+            let j = (p.saturating_sub(8)..(p + 9).min(nm))
+                .find(|&q| same(i, s * nm + q))
+                .unwrap_or_else(|| panic!("agent {s} polyline {p}: no matching fixture polyline"));
+            assert!(
+                (dist(s * nm + j) - dist(i)).abs() < 1e-3,
+                "agent {s}: polyline {p} is the fixture's {j}, not a near tie"
+            );
+            perm.push(j);
+        }
+        let mut seen = perm[s * nm..].to_vec();
+        seen.sort_unstable();
+        assert!(
+            seen.iter().enumerate().all(|(a, &b)| a == b),
+            "a permutation"
+        );
+    }
+    perm
+}
+
+/// Reorders dim 1 of `[b, nm, ...]` so that position `perm[s * nm + p]` holds our polyline `p`.
+fn permute_dim1(v: &[f64], shape: &[usize], perm: &[usize]) -> Vec<f64> {
+    let (b, nm) = (shape[0], shape[1]);
+    let per: usize = shape[2..].iter().product();
+    let mut out = vec![0.0; v.len()];
+    for s in 0..b {
+        for p in 0..nm {
+            let (src, dst) = ((s * nm + p) * per, (s * nm + perm[s * nm + p]) * per);
+            out[dst..dst + per].copy_from_slice(&v[src..src + per]);
+        }
+    }
+    out
+}

@@ -29,6 +29,9 @@ subcommands! {
     Evaluate => evaluate, "WOMD motion metrics of a submission or a baseline (JSON)";
     Cluster => cluster, "Intention points by k-means over GT endpoints, per type and vehicle command";
     Info => info, "Facts about a model config (JSON), e.g. its parameter count";
+    Features => features, "MTR inputs of a scenario as the official MTR's input.* tensors";
+    Forward => forward, "Eval-mode forward of a model on input tensors, outputs under the official names";
+    ImportMtr => import_mtr, "Turn an official MTR state_dict (safetensors) into a ptr-rs checkpoint directory";
     Visualize => visualize, "Draw a scenario (PNG or SVG) with map, agents and reachable lanes";
 }
 

@@ -3,6 +3,9 @@
 
 pub mod cluster;
 pub mod evaluate;
+pub mod features;
+pub mod forward;
+pub mod import_mtr;
 pub mod info;
 pub mod inspect;
 pub mod synth;

@@ -11,6 +11,7 @@
 //! Parameter paths are the official state_dict's (`context_encoder.agent_polyline_encoder...`,
 //! `motion_decoder.obj_decoder_layers.3.ca_qcontent_proj.weight`, ...).
 
+pub mod checkpoint_io;
 pub mod config;
 pub mod decoder;
 pub mod encoder;

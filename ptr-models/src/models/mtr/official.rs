@@ -19,7 +19,7 @@ use ptr_core::record::{
 
 use super::Mtr;
 use crate::features::batch::MtrBatch;
-use crate::features::{Array, Command, MtrSample};
+use crate::features::{Array, Command, IntentionPoints, MtrSample};
 use crate::scenario::ObjectType;
 
 /// The key rules from an official MTR state_dict to our paths (see the module doc).
@@ -320,5 +320,31 @@ pub fn batch_from_official_tensors(
         reachable_lanes: None,
         reachable_lanes_mask: None,
         reachable_lanes_center: None,
+    })
+}
+
+/// The intention points stored in an official tensor file (`const.intention_points.TYPE_*`, the
+/// fixture's copy of `cluster_64_center_dict.pkl` cast to F32), if all three types are there.
+pub fn intention_points_from_tensors(file: &TensorFile) -> Option<IntentionPoints> {
+    let mut per_type = BTreeMap::new();
+    let mut k = 0;
+    for t in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"] {
+        let h = file.get(&format!("const.intention_points.{t}"))?;
+        if h.shape.len() != 2 || h.shape[1] != 2 {
+            return None;
+        }
+        k = h.shape[0];
+        let v = h.to_f64();
+        per_type.insert(
+            t.to_string(),
+            v.chunks_exact(2)
+                .map(|p| [p[0] as f32, p[1] as f32])
+                .collect(),
+        );
+    }
+    Some(IntentionPoints {
+        k,
+        per_type,
+        per_vehicle_command: BTreeMap::new(),
     })
 }
