@@ -6,7 +6,7 @@
 //! inputs; the official f32 values agree with f64 to <= 1.2e-7 relative (README 5). We allow
 //! 5e-7 relative. A wrong reduction (CE mean instead of sum: 4.16 vs 12.5 on a layer loss of 5e4,
 //! 1.7e-4 relative), a missing 0.5 weight or a wrong positive mode moves them far more. The same
-//! losses of our own f32 forward get 2e-5 relative (the forward's float32 noise, README 5:
+//! losses of our own f32 forward get 1e-6 relative (largest seen 1.9e-7; README 5:
 //! `loss.*` vs f64 <= 3.8e-5 relative in train mode, where BN divides by batch statistics; in
 //! eval mode the noise is smaller).
 
@@ -91,5 +91,5 @@ fn losses_of_our_forward_match_get_loss() {
     let d = Default::default();
     let out = m.forward(&MtrInput::<F>::from_batch(&batch, &d));
     let l = mtr_loss(&out, &MtrTargets::from_batch(&batch, &d), &m.config.loss);
-    check(&l.scalars, &f, 2e-5);
+    check(&l.scalars, &f, 1e-6);
 }

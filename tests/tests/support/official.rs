@@ -9,8 +9,9 @@ use std::path::PathBuf;
 use ptr_core::prelude::*;
 use ptr_core::record::{read_safetensors, HostTensor, TensorFile};
 use ptr_models::features::IntentionPoints;
-use ptr_models::models::mtr::official::load_official_state_dict;
-use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig};
+use ptr_models::models::mtr::official::{batch_from_official_tensors, load_official_state_dict};
+use ptr_models::models::mtr::trace::official_outputs;
+use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrInput};
 use ptr_models::scenario::fixtures::require_fixture;
 
 pub const WEIGHTS: &str = "mtr/mtr_small_seed0.safetensors";
@@ -83,4 +84,148 @@ pub fn assert_within(name: &str, got: &HostTensor, want: &HostTensor, tol: f64) 
         "{name}: max deviation {dev:.3e} > tolerance {tol:.1e}"
     );
     dev
+}
+
+pub const FACTOR: f64 = 4.0;
+pub const FACTOR_WGPU: f64 = 8.0;
+
+/// README section 5: max |f32 - f64| of the official code per tensor.
+pub const NOISE: &[(&str, f64)] = &[
+    ("enc.obj_feature", 2.0e-6),
+    ("enc.map_feature", 3.4e-6),
+    ("enc.center_objects_feature", 5.8e-7),
+    ("dec.intention_query", 6.3e-6),
+    ("dec.obj_feature_fused", 6.8e-7),
+    ("dec.pred_dense_trajs", 4.4e-6),
+    ("dec.layer0.obj_query_feature", 1.3e-6),
+    ("dec.layer1.obj_query_feature", 1.6e-6),
+    ("dec.layer0.map_query_feature", 7.2e-7),
+    ("dec.layer1.map_query_feature", 1.9e-6),
+    ("dec.layer0.query_content", 3.5e-7),
+    ("dec.layer1.query_content", 4.5e-7),
+    ("dec.layer0.pred_scores", 5.3e-8),
+    ("dec.layer1.pred_scores", 5.6e-8),
+    ("dec.layer0.pred_trajs", 1.7e-7),
+    ("dec.layer1.pred_trajs", 1.5e-7),
+    ("out.pred_scores", 1.3e-9),
+    ("out.pred_trajs", 1.4e-7),
+];
+
+/// Noise of `dec.layer1.pred_trajs` minus its mean over the queries (README 5).
+pub const CENTERED_NOISE: f64 = 1.5e-7;
+
+/// Our forward (official weights) on the fixture's own inputs.
+pub fn run<B: Backend>(f: &TensorFile, w: &std::path::Path) -> BTreeMap<String, HostTensor> {
+    let m = official_model::<B>(w, f);
+    let batch = batch_from_official_tensors(f, std::path::Path::new(SCENE)).unwrap();
+    let input = MtrInput::<B>::from_batch(&batch, &B::Device::default());
+    official_outputs(&m, &input)
+}
+
+/// `x [b, q, rest]` minus its mean over `q`.
+fn centered(t: &HostTensor) -> HostTensor {
+    let (b, q) = (t.shape[0], t.shape[1]);
+    let rest: usize = t.shape[2..].iter().product();
+    let v = t.to_f64();
+    let mut out = v.clone();
+    for i in 0..b {
+        for r in 0..rest {
+            let mean = (0..q).map(|j| v[(i * q + j) * rest + r]).sum::<f64>() / q as f64;
+            for j in 0..q {
+                out[(i * q + j) * rest + r] -= mean;
+            }
+        }
+    }
+    HostTensor::f64(t.shape.clone(), out)
+}
+
+/// The descending order of each agent's logits `[b, k]`, the top `n`.
+fn top_by_logit(t: &HostTensor, n: usize) -> Vec<Vec<usize>> {
+    let (b, k) = (t.shape[0], t.shape[1]);
+    let v = t.to_f64();
+    (0..b)
+        .map(|i| {
+            let row = &v[i * k..(i + 1) * k];
+            let mut idx: Vec<usize> = (0..k).collect();
+            idx.sort_by(|&a, &c| row[c].total_cmp(&row[a]));
+            idx.truncate(n);
+            idx
+        })
+        .collect()
+}
+
+/// Our picks are the stored logits' top 6, except that picks whose stored logits lie within
+/// `tie` of each other may swap (and the 6th may be the 7th when those two are within `tie`).
+fn assert_picks_are_top6(got: &HostTensor, logits: &HostTensor, tie: f64, exact: bool) {
+    let want = top_by_logit(logits, 7);
+    let (b, k) = (logits.shape[0], logits.shape[1]);
+    let lv = logits.to_f64();
+    let g = got.to_i64();
+    for i in 0..b {
+        let mine: Vec<usize> = g[i * 6..(i + 1) * 6].iter().map(|&v| v as usize).collect();
+        if exact {
+            assert_eq!(mine, want[i][..6], "agent {i}: NMS picks");
+            continue;
+        }
+        for (r, &q) in mine.iter().enumerate() {
+            let l = lv[i * k + q];
+            let ref_l = lv[i * k + want[i][r]];
+            assert!(
+                (l - ref_l).abs() <= tie && want[i].contains(&q),
+                "agent {i} pick {r}: query {q} (logit {l}) vs the stored order {:?}",
+                want[i]
+            );
+        }
+    }
+}
+
+/// Asserts every compared tensor is within `factor` times its README-5 noise (see the forward
+/// test's doc), the index tensors equal, and the NMS picks the stored logits' top 6.
+pub fn check(got: &BTreeMap<String, HostTensor>, f: &TensorFile, factor: f64, exact_picks: bool) {
+    for &(name, noise) in NOISE.iter().filter(|(n, _)| n.starts_with("enc.")) {
+        assert_within(name, &got[name], f.get(name).unwrap(), factor * noise);
+    }
+    check_decoder(got, f, factor, exact_picks);
+}
+
+/// The decoder and output part of [`check`] (every `dec.*` / `out.*` tensor of `NOISE`, indices,
+/// the query-specific part, NMS picks).
+pub fn check_decoder(
+    got: &BTreeMap<String, HostTensor>,
+    f: &TensorFile,
+    factor: f64,
+    exact_picks: bool,
+) {
+    for &(name, noise) in NOISE.iter().filter(|(n, _)| !n.starts_with("enc.")) {
+        assert_within(name, &got[name], f.get(name).unwrap(), factor * noise);
+    }
+    for l in 0..2 {
+        let name = format!("dec.layer{l}.map_collected_idxs");
+        assert_eq!(
+            got[&name].to_i64(),
+            f.get(&name).unwrap().to_i64(),
+            "{name} differs"
+        );
+        eprintln!("{name}: equal");
+    }
+    assert_within(
+        "dec.layer1.pred_trajs minus query mean",
+        &centered(&got["dec.layer1.pred_trajs"]),
+        &centered(f.get("dec.layer1.pred_trajs").unwrap()),
+        factor * CENTERED_NOISE,
+    );
+    // NMS: README 6, no suppression happens, the picks are the logit order.
+    let logits = f.get("dec.layer1.pred_scores").unwrap();
+    assert_picks_are_top6(
+        &got["out.selected_idxs"],
+        logits,
+        factor * 5.6e-8,
+        exact_picks,
+    );
+    if exact_picks {
+        assert_eq!(
+            got["out.selected_idxs"].to_i64(),
+            f.get("out.selected_idxs").unwrap().to_i64()
+        );
+    }
 }

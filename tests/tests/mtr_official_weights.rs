@@ -1,0 +1,133 @@
+//! The official MTR state_dict (`shared/data/mtr/mtr_small_seed0.safetensors`, README section 3)
+//! in our MTR: every key maps (strict load: 333 tensors, the 21 `num_batches_tracked` dropped),
+//! every value lands unchanged under its PyTorch name, the parameter count is the file's, a
+//! missing, unused or mis-shaped key is an error naming it, and `import-mtr`'s checkpoint directory
+//! loads back to the same model.
+
+mod support;
+
+use std::collections::BTreeMap;
+
+use ptr_backend_cpu::{CpuAutodiff, CpuBackend};
+use ptr_core::nn::Module;
+use ptr_core::record::{
+    module_to_tensors, read_safetensors, write_safetensors, HostTensor, RecordError, TensorFile,
+};
+use ptr_models::models::mtr::checkpoint_io::{import_official_checkpoint, load_mtr_checkpoint};
+use ptr_models::models::mtr::official::{load_official_state_dict, official_keymap};
+use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig};
+use support::official as o;
+
+type B = CpuBackend<f32>;
+
+fn fresh() -> Mtr<B> {
+    MtrConfig::official_small().init(IntentionTable::fan(64), &Default::default(), 7)
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("ptr-official-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn official_state_dict_loads_strictly_and_exactly() {
+    let Some((w, f)) = o::fixtures() else { return };
+    let file = read_safetensors(&w).unwrap();
+    assert_eq!(file.tensors.len(), 354);
+    let m = o::official_model::<B>(&w, &f);
+    let cfg = MtrConfig::official_small();
+    assert_eq!(cfg.num_params(), 1_805_714);
+    assert_eq!(m.num_params(), 1_805_714);
+    assert_eq!(file.metadata["num_parameters"], "1805714");
+    let ours = module_to_tensors::<B, _>(&m);
+    let mapped = official_keymap().apply(file.tensors.clone(), &w).unwrap();
+    assert_eq!(ours.len(), 333);
+    assert_eq!(
+        ours.keys().collect::<Vec<_>>(),
+        mapped.keys().collect::<Vec<_>>()
+    );
+    for (k, t) in &ours {
+        assert_eq!(
+            t.to_f64(),
+            mapped[k].to_f64(),
+            "{k}: value changed on the way in"
+        );
+    }
+    // The head noise (README 3.1) makes the two layers' heads differ: a mix-up would show.
+    let a = &ours["motion_decoder.motion_reg_heads.0.6.weight"];
+    let b = &ours["motion_decoder.motion_reg_heads.1.6.weight"];
+    assert_ne!(a.to_f64(), b.to_f64());
+}
+
+fn expect_mismatch(file: &TensorFile, what: &str, key: &str) {
+    let dir = tmp(what);
+    let p = dir.join("sd.safetensors");
+    write_safetensors(&p, file).unwrap();
+    let mut m = fresh();
+    let before = module_to_tensors::<B, _>(&m);
+    match load_official_state_dict(&mut m, &p) {
+        Err(RecordError::Mismatch { report, .. }) => {
+            let msg = report.to_string();
+            assert!(
+                msg.contains(key),
+                "{what}: report `{msg}` does not name {key}"
+            );
+        }
+        other => panic!("{what}: expected a mismatch error, got {other:?}"),
+    }
+    assert_eq!(
+        module_to_tensors::<B, _>(&m),
+        before,
+        "a failed load changes nothing"
+    );
+}
+
+#[test]
+fn missing_unused_or_misshaped_keys_are_errors() {
+    let Some((w, _)) = o::fixtures() else { return };
+    let file = read_safetensors(&w).unwrap();
+    let key = "motion_decoder.map_query_embed_mlps.weight";
+    let mut missing = file.clone();
+    missing.tensors.remove(key);
+    expect_mismatch(&missing, "missing", key);
+    let mut unused = file.clone();
+    unused.tensors.insert(
+        "motion_decoder.motion_vel_heads.0.weight".into(),
+        HostTensor::f32(vec![2], vec![0.0, 1.0]),
+    );
+    expect_mismatch(&unused, "unused", "motion_vel_heads");
+    let mut shape = file.clone();
+    let bn = "context_encoder.map_polyline_encoder.mlps.1.running_var";
+    shape
+        .tensors
+        .insert(bn.into(), HostTensor::f32(vec![3], vec![1.0; 3]));
+    expect_mismatch(&shape, "shape", bn);
+}
+
+#[test]
+fn imported_checkpoint_loads_back() {
+    let Some((w, f)) = o::fixtures() else { return };
+    let dir = tmp("import");
+    let points = o::intention_points(&f);
+    let cfg = MtrConfig::official_small();
+    let ckpt = import_official_checkpoint::<CpuAutodiff>(&w, &cfg, &points, &dir).unwrap();
+    assert!(ckpt.join("model.safetensors").is_file() && ckpt.join("trainer.json").is_file());
+    assert!(
+        dir.join("intention_points.json").is_file() && dir.join("checkpoints/LATEST").is_file()
+    );
+    let back: Mtr<B> = load_mtr_checkpoint(&dir, None).unwrap();
+    assert_eq!(back.config, cfg);
+    let want = o::official_model::<B>(&w, &f);
+    assert_eq!(back.intention, want.intention);
+    let (a, b): (BTreeMap<_, _>, BTreeMap<_, _>) = (
+        module_to_tensors::<B, _>(&back),
+        module_to_tensors::<B, _>(&want),
+    );
+    assert_eq!(a, b);
+    // The ckpt-* directory itself also loads (intention points two levels up).
+    let again: Mtr<B> = load_mtr_checkpoint(&ckpt, None).unwrap();
+    assert_eq!(module_to_tensors::<B, _>(&again), b);
+    let _ = std::fs::remove_dir_all(&dir);
+}
