@@ -6,7 +6,10 @@
 //! ptr evaluate --scenarios 'shards/*.tfrecord*' --submission sub.binproto
 //! ptr evaluate --scenarios 'shards/*.tfrecord*' --baseline ctr --write-submission ctr.binproto
 //! ptr evaluate --scenarios 'shards/*.tfrecord*' --baseline cv --planning
+//! ptr evaluate --scenarios 'shards/*.tfrecord*' --checkpoint runs/imported --official-typo
 //! ```
+//! `--checkpoint` evaluates an MTR checkpoint directory (trained, or from `ptr import-mtr`) on the
+//! CPU; `--official-typo` gives it the official pipeline's inputs (for official checkpoints).
 //! With `--planning` the output is `{"motion": {...}, "planning": {...}}` (open-loop planning
 //! metrics of the GameFormer protocol, the baseline's nominal mode as plan and predictions).
 
@@ -14,11 +17,14 @@ use std::error::Error;
 use std::io::Write;
 use std::path::PathBuf;
 
+use ptr_models::features::{MtrFeatureConfig, SampleConfig};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::{evaluate_baseline, SubmissionEvaluator};
 use ptr_models::metrics::submission::{read_submissions, write_submission};
 use ptr_models::metrics::MotionMetricsConfig;
+use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
 use ptr_models::scenario::DatasetReader;
+use ptr_models::train::mtr::evaluate_mtr;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -27,8 +33,14 @@ pub struct Args {
     pub scenarios: String,
     /// The MotionChallengeSubmission (.binproto) to evaluate; several files (the shards of one
     /// submission) are concatenated.
-    #[arg(long, num_args = 1.., required_unless_present = "baseline", conflicts_with = "baseline")]
+    #[arg(long, num_args = 1.., required_unless_present_any = ["baseline", "checkpoint"], conflicts_with_all = ["baseline", "checkpoint"])]
     pub submission: Vec<PathBuf>,
+    /// Evaluate an MTR checkpoint directory instead (predictions on the CPU).
+    #[arg(long, conflicts_with = "baseline")]
+    pub checkpoint: Option<PathBuf>,
+    /// With --checkpoint: MTR's pedestrian-flag typo in the inputs (official checkpoints).
+    #[arg(long, requires = "checkpoint")]
+    pub official_typo: bool,
     /// Evaluate a physics baseline instead: cv (constant velocity) or ctr (constant turn rate).
     #[arg(long, value_parser = ["cv", "ctr"])]
     pub baseline: Option<String>,
@@ -51,7 +63,25 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     let reader = DatasetReader::open(&args.scenarios)?.skip_bad(args.skip_bad);
-    let json = if let Some(name) = &args.baseline {
+    let json = if let Some(ckpt) = &args.checkpoint {
+        let model = load_mtr_checkpoint::<ptr_backend_cpu::CpuBackend<f32>>(ckpt, None)?;
+        let scenarios = reader.collect::<Result<Vec<_>, _>>()?;
+        let sample = SampleConfig {
+            mtr: MtrFeatureConfig {
+                compat_official_typo: args.official_typo,
+                ..MtrFeatureConfig::default()
+            },
+            ..SampleConfig::default()
+        };
+        let report = evaluate_mtr(&model, &scenarios, &sample, 8)?;
+        eprintln!(
+            "evaluated MTR `{}` ({}) on {} scenarios",
+            model.config.name,
+            ckpt.display(),
+            scenarios.len()
+        );
+        serde_json::to_string_pretty(&report)?
+    } else if let Some(name) = &args.baseline {
         let baseline = Baseline::parse(name).ok_or_else(|| format!("unknown baseline {name}"))?;
         let eval = evaluate_baseline(
             reader,
@@ -121,6 +151,8 @@ mod tests {
         Args {
             scenarios: scenarios.to_string(),
             submission: Vec::new(),
+            checkpoint: None,
+            official_typo: false,
             baseline: None,
             write_submission: None,
             planning: false,
@@ -190,6 +222,40 @@ mod tests {
         }
         assert_eq!(first["motion"], again);
         assert_eq!(first["planning"]["instances"], 7);
+    }
+
+    /// An official MTR checkpoint imported with `ptr import-mtr` evaluates like any checkpoint.
+    #[test]
+    fn imported_official_checkpoint_evaluates() {
+        let (Some(scen), Some(w), Some(fx)) = (
+            require_fixture("womd/motion_data_one_scenario.tfrecord"),
+            require_fixture("mtr/mtr_small_seed0.safetensors"),
+            require_fixture("mtr/637f20cafde22ff8_small.safetensors"),
+        ) else {
+            return;
+        };
+        let dir =
+            std::env::temp_dir().join(format!("ptr_evaluate_cli_import_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        crate::cli::import_mtr::run(crate::cli::import_mtr::Args {
+            state_dict: w,
+            config: "official-small".into(),
+            out: dir.clone(),
+            intention_points: None,
+            intention_points_tensors: Some(fx),
+        })
+        .unwrap();
+        let out = dir.join("metrics.json");
+        let mut a = args(scen.to_str().unwrap());
+        a.checkpoint = Some(dir.clone());
+        a.official_typo = true;
+        a.output = Some(out.clone());
+        run(a).unwrap();
+        let m = read_json(&out);
+        let _ = std::fs::remove_dir_all(&dir);
+        // The untrained oracle model predicts ~0 m trajectories: a miss on every moving agent.
+        let mr = m["average"]["miss_rate"].as_f64().unwrap();
+        assert!(mr.is_finite() && mr > 0.5, "{m}");
     }
 
     #[test]
