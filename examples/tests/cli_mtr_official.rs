@@ -1,7 +1,8 @@
 //! The `ptr` binary end to end against the official MTR (`shared/data/mtr/README.md`):
 //! `ptr features` on the real scenario, `ptr import-mtr` of the official weights, `ptr forward`
-//! with the imported checkpoint: the fixture's predictions and eval-mode losses. Also `ptr forward`
-//! straight from the official state_dict on the fixture's own inputs.
+//! with the imported checkpoint: the fixture's predictions and eval-mode losses; `ptr visualize`
+//! draws the imported checkpoint's predictions. Also `ptr forward` straight from the official
+//! state_dict on the fixture's own inputs.
 //!
 //! Tolerances (per tensor, times README section 5's float32 noise; derivations in ptr-tests'
 //! `mtr_official_forward.rs` and `mtr_official_e2e.rs`): 4 on the fixture's inputs; 16 from our
@@ -131,6 +132,15 @@ fn features_import_forward_reproduce_official_mtr() {
         s(&out),
     ]);
     compare(&read_safetensors(&out).unwrap(), &want, 16.0);
+
+    // The imported checkpoint draws like any other.
+    let png = d.join("pred.png");
+    ptr(&[
+        "visualize", "--scenario", s(&rec), "--checkpoint", s(&run), "--official-typo", "--out",
+        s(&png),
+    ]);
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(bytes.len() > 1000 && bytes.starts_with(b"\x89PNG"), "a PNG");
 
     // Straight from the state_dict on the fixture's inputs (intention points from its const.*).
     ptr(&[

@@ -1,6 +1,8 @@
 //! `ptr visualize --scenario FILE [--index I] [--agent TRACK_INDEX] --out OUT.png|OUT.svg`: a picture of
 //! one scenario at its current step (map, agents, history, ground-truth futures); with `--agent`, the
 //! view centres on that track and its reachable lanes are highlighted (optionally filtered by `--command`).
+//! With `--checkpoint DIR` (an MTR checkpoint directory, trained or from `ptr import-mtr`) the model's
+//! 6 modes of every center agent are drawn too (`--official-typo` for official checkpoints).
 
 use std::error::Error;
 use std::path::PathBuf;
@@ -9,7 +11,11 @@ use ptr_models::features::commands::{Command, CommandConfig};
 use ptr_models::features::lane_graph::LaneGraph;
 use ptr_models::features::reachable_lanes::{reachable_lanes, ReachableLaneConfig};
 use ptr_models::scenario::ScenarioReader;
-use ptr_models::viz::{build_scene, save, SceneOptions};
+use ptr_models::features::{MtrFeatureConfig, SampleConfig};
+use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
+use ptr_models::models::mtr::to_world;
+use ptr_models::train::mtr::predict_mtr;
+use ptr_models::viz::{build_scene, save, PredictedModes, SceneOptions};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -34,6 +40,64 @@ pub struct Args {
     /// Output picture, `.png` or `.svg`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Draw the predictions of this MTR checkpoint directory.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// With --checkpoint: MTR's pedestrian-flag typo in the inputs (official checkpoints).
+    #[arg(long, requires = "checkpoint")]
+    pub official_typo: bool,
+}
+
+/// The checkpoint's final modes of every center agent of `scenario`, world frame, opacity by
+/// score relative to the agent's best mode.
+fn predictions(
+    ckpt: &std::path::Path,
+    official_typo: bool,
+    scenario: &ptr_models::scenario::Scenario,
+) -> Result<Vec<PredictedModes>, Box<dyn Error>> {
+    let model = load_mtr_checkpoint::<ptr_backend_cpu::CpuBackend<f32>>(ckpt, None)?;
+    let sample = SampleConfig {
+        mtr: MtrFeatureConfig {
+            compat_official_typo: official_typo,
+            ..MtrFeatureConfig::default()
+        },
+        ..SampleConfig::default()
+    };
+    let (batches, _, _) = predict_mtr(&model, std::slice::from_ref(scenario), &sample, 1)?;
+    let (batch, preds) = batches
+        .into_iter()
+        .next()
+        .ok_or("the scenario could not be featurised")?;
+    let sd = batch.center_objects_world.shape[1];
+    let mut out = Vec::new();
+    for (i, p) in preds.iter().enumerate() {
+        let st = &batch.center_objects_world.data[i * sd..(i + 1) * sd];
+        let Some(track) = scenario
+            .tracks
+            .iter()
+            .position(|t| t.id == batch.center_objects_id[i])
+        else {
+            continue;
+        };
+        let top = p.modes.iter().map(|m| m.0).fold(f32::MIN_POSITIVE, f32::max);
+        out.push(PredictedModes {
+            track_index: track,
+            trajectories: p
+                .modes
+                .iter()
+                .map(|(_, tr)| {
+                    tr.iter()
+                        .map(|&q| {
+                            let w = to_world(q, st[0], st[1], st[6]);
+                            (w[0] as f64, w[1] as f64)
+                        })
+                        .collect()
+                })
+                .collect(),
+            scores: p.modes.iter().map(|m| m.0 / top).collect(),
+        });
+    }
+    Ok(out)
 }
 
 pub fn run(a: Args) -> Result<(), Box<dyn Error>> {
@@ -75,6 +139,10 @@ pub fn run(a: Args) -> Result<(), Box<dyn Error>> {
             r.len()
         );
         opts.reachable = r.world;
+    }
+    if let Some(ckpt) = &a.checkpoint {
+        opts.predictions = predictions(ckpt, a.official_typo, &scenario)?;
+        eprintln!("{} center agents predicted", opts.predictions.len());
     }
     let scene = build_scene(&scenario, &opts);
     save(&scene, &a.out)?;
