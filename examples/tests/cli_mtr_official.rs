@@ -136,7 +136,13 @@ fn features_import_forward_reproduce_official_mtr() {
     // The imported checkpoint draws like any other.
     let png = d.join("pred.png");
     ptr(&[
-        "visualize", "--scenario", s(&rec), "--checkpoint", s(&run), "--official-typo", "--out",
+        "visualize",
+        "--scenario",
+        s(&rec),
+        "--checkpoint",
+        s(&run),
+        "--official-typo",
+        "--out",
         s(&png),
     ]);
     let bytes = std::fs::read(&png).unwrap();

@@ -10,10 +10,10 @@ use std::path::PathBuf;
 use ptr_models::features::commands::{Command, CommandConfig};
 use ptr_models::features::lane_graph::LaneGraph;
 use ptr_models::features::reachable_lanes::{reachable_lanes, ReachableLaneConfig};
-use ptr_models::scenario::ScenarioReader;
 use ptr_models::features::{MtrFeatureConfig, SampleConfig};
 use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
 use ptr_models::models::mtr::to_world;
+use ptr_models::scenario::ScenarioReader;
 use ptr_models::train::mtr::predict_mtr;
 use ptr_models::viz::{build_scene, save, PredictedModes, SceneOptions};
 
@@ -79,7 +79,11 @@ fn predictions(
         else {
             continue;
         };
-        let top = p.modes.iter().map(|m| m.0).fold(f32::MIN_POSITIVE, f32::max);
+        let top = p
+            .modes
+            .iter()
+            .map(|m| m.0)
+            .fold(f32::MIN_POSITIVE, f32::max);
         out.push(PredictedModes {
             track_index: track,
             trajectories: p

@@ -222,6 +222,8 @@ pub fn check_decoder(
         factor * 5.6e-8,
         exact_picks,
     );
+    let same = got["out.selected_idxs"].to_i64() == f.get("out.selected_idxs").unwrap().to_i64();
+    eprintln!("out.selected_idxs: equal to the official picks: {same}");
     if exact_picks {
         assert_eq!(
             got["out.selected_idxs"].to_i64(),
