@@ -131,3 +131,72 @@ fn imported_checkpoint_loads_back() {
     assert_eq!(module_to_tensors::<B, _>(&again), b);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `official-small` is the file's configuration: the nine overridden MODEL fields of the weights'
+/// `config_overrides` metadata, and the yaml's values for the rest (README section 2).
+#[test]
+fn official_small_is_the_fixture_config() {
+    let Some((w, _)) = o::fixtures() else { return };
+    let meta = read_safetensors(&w).unwrap().metadata;
+    let ov: serde_json::Value = serde_json::from_str(&meta["config_overrides"]).unwrap();
+    let c = MtrConfig::official_small();
+    let (e, d) = (&c.encoder, &c.decoder);
+    let ours = [
+        (
+            "CONTEXT_ENCODER.NUM_CHANNEL_IN_MLP_AGENT",
+            e.num_channel_in_mlp_agent,
+        ),
+        (
+            "CONTEXT_ENCODER.NUM_CHANNEL_IN_MLP_MAP",
+            e.num_channel_in_mlp_map,
+        ),
+        ("CONTEXT_ENCODER.D_MODEL", e.d_model),
+        ("CONTEXT_ENCODER.NUM_ATTN_LAYERS", e.num_attn_layers),
+        ("CONTEXT_ENCODER.NUM_ATTN_HEAD", e.num_attn_head),
+        ("MOTION_DECODER.D_MODEL", d.d_model),
+        ("MOTION_DECODER.MAP_D_MODEL", d.map_d_model),
+        ("MOTION_DECODER.NUM_DECODER_LAYERS", d.num_decoder_layers),
+        ("MOTION_DECODER.NUM_ATTN_HEAD", d.num_attn_head),
+    ];
+    assert_eq!(ov.as_object().unwrap().len(), ours.len());
+    for (k, v) in ours {
+        assert_eq!(ov[format!("MODEL.{k}")].as_u64(), Some(v as u64), "{k}");
+    }
+    // The yaml's values for everything else (README 2).
+    assert_eq!(
+        (
+            e.num_of_attn_neighbors,
+            e.num_input_attr_agent,
+            e.num_input_attr_map
+        ),
+        (16, 29, 9)
+    );
+    assert_eq!(
+        (
+            e.num_layer_in_mlp_agent,
+            e.num_layer_in_mlp_map,
+            e.num_layer_in_pre_mlp_map
+        ),
+        (3, 5, 3)
+    );
+    assert_eq!((e.dropout, d.dropout), (0.1, 0.1));
+    assert_eq!(
+        (
+            d.num_future_frames,
+            d.num_motion_modes,
+            d.num_intention_points
+        ),
+        (80, 6, 64)
+    );
+    assert_eq!(
+        (d.num_base_map_polylines, d.num_waypoint_map_polylines),
+        (256, 128)
+    );
+    assert_eq!(
+        (d.center_offset_of_map, d.nms_dist_thresh),
+        ([30.0, 0.0], 2.5)
+    );
+    assert_eq!((c.loss.cls, c.loss.reg, c.loss.vel), (1.0, 1.0, 0.5));
+    assert!(c.loss.official_cls_sum, "MTR sums the CE over agents");
+    assert_eq!(MtrConfig::named("official-small"), Some(c));
+}
