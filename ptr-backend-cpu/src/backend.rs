@@ -1,12 +1,12 @@
 //! `impl Backend for CpuBackend<E>`: thin generic glue from the trait to the kernels; the heavy
 //! loops live in the kernel modules. Fused overrides: tanh, sigmoid, relu, gelu, elu, softplus,
 //! softmax (+ backward), log_softmax, masked softmax, layer norm (+ backward), strided matmul_t,
-//! top-k by partial selection.
+//! top-k by partial selection, gather attention (+ backward).
 
 use crate::element::CpuFloat;
 use crate::elementwise::{map, map_same, where3, zip, zip_same};
 use crate::tensor::CpuTensor;
-use crate::{fused, index, layout, matmul, reduce, sort};
+use crate::{fused, index, layout, local_attention, matmul, reduce, sort};
 use ptr_core::backend::Backend;
 use ptr_core::ops::{BinaryOp, BoolBinaryOp, CmpOp, IntBinaryOp, ScalarOp, UnaryOp};
 use ptr_core::shape::broadcast_shapes;
@@ -275,6 +275,25 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         let m = layout::expand(mask, &x.shape);
         let mf = map(m.data(), |b| if b { E::one() } else { E::zero() });
         fused::masked_softmax(&x, &mf, dim)
+    }
+    fn float_gather_attention(
+        q: CpuTensor<E>,
+        k: CpuTensor<E>,
+        v: CpuTensor<E>,
+        index: CpuTensor<i64>,
+        scale: f64,
+    ) -> CpuTensor<E> {
+        local_attention::gather_attention(&q, &k, &v, &index, scale)
+    }
+    fn float_gather_attention_backward(
+        q: CpuTensor<E>,
+        k: CpuTensor<E>,
+        v: CpuTensor<E>,
+        index: CpuTensor<i64>,
+        scale: f64,
+        g: CpuTensor<E>,
+    ) -> (CpuTensor<E>, CpuTensor<E>, CpuTensor<E>) {
+        local_attention::gather_attention_backward(&q, &k, &v, &index, scale, &g)
     }
     fn float_layer_norm(
         x: CpuTensor<E>,

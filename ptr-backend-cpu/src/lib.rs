@@ -8,6 +8,7 @@ mod elementwise;
 mod fused;
 mod index;
 mod layout;
+mod local_attention;
 mod matmul;
 mod reduce;
 mod sort;

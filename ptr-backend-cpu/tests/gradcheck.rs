@@ -383,6 +383,31 @@ fn composites() -> Rules {
         );
         flat(t3(&x[0], [2, 3, 2]).masked_max(&v, 1))
     }));
+    // Gather attention: a -1 entry, a repeated row (accumulation into dk/dv), a keyless query.
+    all.extend(check::<C>(
+        "gather_attention",
+        &[
+            r(&[2, 3, 2, 3], 52),
+            r(&[2, 4, 2, 3], 53),
+            r(&[2, 4, 2, 2], 54),
+        ],
+        &DEV,
+        |x| {
+            let idx = IntTensor::<A, 3>::from_vec(
+                vec![0, 2, -1, 1, 1, 3, -1, -1, -1, 3, 0, 1, 2, -1, 0, 1, 2, 3],
+                [2, 3, 3],
+                &DEV,
+            );
+            let p = |t: Tensor<A, 4>| t.into_primitive();
+            flat(Tensor::<A, 4>::from_primitive(A::float_gather_attention(
+                p(t4(&x[0], [2, 3, 2, 3])),
+                p(t4(&x[1], [2, 4, 2, 3])),
+                p(t4(&x[2], [2, 4, 2, 2])),
+                idx.into_primitive(),
+                0.7,
+            )))
+        },
+    ));
     all.extend(check::<C>(
         "knn distances",
         &[r(&[1, 2, 2], 50), r(&[1, 4, 2], 51)],

@@ -283,6 +283,31 @@ pub trait Backend: Clone + Copy + Default + Debug + Send + Sync + 'static {
         composite::knn::<Self>(query, points, valid, k)
     }
 
+    /// Gather attention (MTR's local and collected-map attention, `composite_local`):
+    /// `softmax_K(scale * q . k[index]) . v[index]` with `q [b, n, h, e]`, `k [b, m, h, e]`,
+    /// `v [b, m, h, ev]`, `index [b, n, K]` local to each sample (`-1` = none) -> `[b, n, h, ev]`;
+    /// a query without keys gives zeros. Default: gathers the rows (materialising `[b, n, K, h, e]`).
+    fn float_gather_attention(
+        q: Self::FloatPrim,
+        k: Self::FloatPrim,
+        v: Self::FloatPrim,
+        index: Self::IntPrim,
+        scale: f64,
+    ) -> Self::FloatPrim {
+        crate::composite_local::gather_attention::<Self>(q, k, v, index, scale)
+    }
+    /// Gradients `(dq, dk, dv)` of [`Backend::float_gather_attention`] for upstream `g`.
+    fn float_gather_attention_backward(
+        q: Self::FloatPrim,
+        k: Self::FloatPrim,
+        v: Self::FloatPrim,
+        index: Self::IntPrim,
+        scale: f64,
+        g: Self::FloatPrim,
+    ) -> (Self::FloatPrim, Self::FloatPrim, Self::FloatPrim) {
+        crate::composite_local::gather_attention_backward::<Self>(q, k, v, index, scale, g)
+    }
+
     // ---------------------------------------------------------------- int
     fn int_from_vec(data: Vec<i64>, shape: &[usize], device: &Self::Device) -> Self::IntPrim;
     fn int_to_vec(x: &Self::IntPrim) -> Vec<i64>;

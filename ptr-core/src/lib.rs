@@ -4,6 +4,7 @@
 pub mod autodiff;
 pub mod backend;
 pub mod composite;
+pub mod composite_local;
 pub mod element;
 pub mod nn;
 pub mod ops;

@@ -7,6 +7,7 @@ mod api;
 mod graph;
 mod ops_core;
 mod ops_fused;
+mod ops_local_attention;
 pub mod rules;
 
 pub use graph::{grad_enabled, live_nodes, no_grad, record_executed_rules, Gradients, NodeId};

@@ -4,7 +4,7 @@
 //! straight through (they carry no gradient).
 
 use super::graph::{grad_enabled, Node, NodeRef};
-use super::{ops_fused, AdTensor, Autodiff};
+use super::{ops_fused, ops_local_attention, AdTensor, Autodiff};
 use crate::backend::{AttnMask, Backend};
 use crate::composite::{self, sum_to_shape};
 use crate::element::FloatElement;
@@ -636,6 +636,15 @@ impl<B: Backend> Backend for Autodiff<B> {
         eps: f64,
     ) -> AdTensor<B> {
         ops_fused::layer_norm(x, gamma, beta, eps)
+    }
+    fn float_gather_attention(
+        q: AdTensor<B>,
+        k: AdTensor<B>,
+        v: AdTensor<B>,
+        index: B::IntPrim,
+        scale: f64,
+    ) -> AdTensor<B> {
+        ops_local_attention::gather_attention(q, k, v, index, scale)
     }
     fn float_attention(
         q: AdTensor<B>,

@@ -33,6 +33,7 @@ pub const OTHER_RULES: &[&str] = &[
     "masked_softmax",
     "log_softmax",
     "layer_norm",
+    "gather_attention",
 ];
 
 /// Every backward rule name, sorted.

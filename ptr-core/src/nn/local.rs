@@ -135,7 +135,8 @@ pub fn knn_grid(pos: &[f64], valid: &[bool], b: usize, n: usize, c: usize, k: us
 /// Attention of each query `q [b, n, h, e]` over the keys/values `k [b, m, h, e]`,
 /// `v [b, m, h, ev]` at rows `index [b, n, K]` of its own sample (`-1` = no key): returns
 /// `[b, n, h, ev]`. Softmax over the K gathered keys of `scale * q.k`; a query with no key gives
-/// zeros. Dropout (training) on the weights.
+/// zeros. Without active dropout this is the backend's fused `float_gather_attention`; with
+/// dropout (training, p > 0) on the weights, the gathered composite below.
 #[track_caller]
 pub fn gather_attention<B: Backend>(
     q: &Tensor<B, 4>,
@@ -157,6 +158,17 @@ pub fn gather_attention<B: Backend>(
         v.dims(),
         index.dims()
     );
+    if !dropout.is_active() {
+        // One fused op (a kernel on backends that override it; its own backward rule).
+        return Tensor::from_primitive(B::float_gather_attention(
+            q.primitive().clone(),
+            k.primitive().clone(),
+            v.primitive().clone(),
+            index.primitive().clone(),
+            scale,
+        ));
+    }
+    // Dropout on the weights needs them materialised: the composite path.
     let device = q.device();
     let missing = index.cmp_scalar(0, crate::ops::CmpOp::Lt);
     let safe = IntTensor::where_cond(&missing, &IntTensor::zeros([b, n, kk], &device), index);

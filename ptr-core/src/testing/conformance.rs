@@ -16,6 +16,9 @@ use crate::element::FloatElement;
 use crate::ops::{BinaryOp, CmpOp, IntBinaryOp, ScalarOp, UnaryOp};
 use crate::tensor::{attention, knn, layer_norm, BoolTensor, IntTensor, Mask, Tensor};
 
+mod local;
+pub use local::gather_attention_check;
+
 fn ten<B: Backend, const D: usize>(h: &Host, dev: &B::Device) -> Tensor<B, D> {
     let mut s = [0usize; D];
     s.copy_from_slice(&h.shape);
@@ -963,7 +966,8 @@ macro_rules! backend_conformance_tests {
         $crate::backend_conformance_tests!(@tests $backend, $device,
             creation_and_io, unary_ops, binary_ops_broadcast, scalar_ops_and_clamp, compare_where_mask,
             matmul_batched, layout_ops, reductions, indexing, sort_and_topk, casts_int_bool,
-            activations, softmax_family, layer_norm_check, attention_check, masked_max_and_knn);
+            activations, softmax_family, layer_norm_check, attention_check, masked_max_and_knn,
+            gather_attention_check);
     };
     (@tests $backend:ty, $device:expr, $($name:ident),*) => {
         mod backend_conformance {

@@ -1,0 +1,245 @@
+//! Fused gather attention (MTR's local attention and its decoder's attention over collected map
+//! polylines, `reference/mtr.md` section 2.3; the composite is `ptr_core::composite_local`):
+//! scores from q and the indexed rows of k, masked softmax and the weighted sum of the indexed
+//! rows of v, per `(query, head)`, without materialising the gathered `[b, n, K, h, e]` keys and
+//! values. The backward recomputes the weights and scatter-accumulates into dk / dv; to avoid
+//! races, each work unit (a sample, or a slice of one sample's queries when there are fewer
+//! samples than threads) accumulates into its own per-sample buffers, summed afterwards.
+
+use crate::element::CpuFloat;
+use crate::tensor::CpuTensor;
+use rayon::prelude::*;
+
+/// Shapes `(b, n, kk, m, h, e, ev)`.
+#[track_caller]
+fn dims<E>(
+    q: &CpuTensor<E>,
+    k: &CpuTensor<E>,
+    v: &CpuTensor<E>,
+    index: &CpuTensor<i64>,
+) -> (usize, usize, usize, usize, usize, usize, usize) {
+    let (qs, ks, vs, is) = (&q.shape, &k.shape, &v.shape, &index.shape);
+    let ok = qs.len() == 4
+        && ks.len() == 4
+        && vs.len() == 4
+        && is.len() == 3
+        && qs[0] == ks[0]
+        && qs[0] == vs[0]
+        && qs[0] == is[0]
+        && qs[1] == is[1]
+        && qs[2] == ks[2]
+        && qs[2] == vs[2]
+        && qs[3] == ks[3]
+        && ks[1] == vs[1];
+    assert!(
+        ok,
+        "gather_attention: q {qs:?}, k {ks:?}, v {vs:?}, index {is:?} are incompatible"
+    );
+    let m = ks[1];
+    if let Some(&bad) = index.data().iter().find(|&&i| i < -1 || i >= m as i64) {
+        panic!("gather_attention: index {bad} out of range for {m} keys (-1 = none)");
+    }
+    (qs[0], qs[1], is[2], m, qs[2], qs[3], vs[3])
+}
+
+#[inline]
+fn dot<E: CpuFloat>(a: &[E], b: &[E]) -> E {
+    a.iter().zip(b).fold(E::zero(), |s, (&x, &y)| s + x * y)
+}
+
+/// Masked-softmax weights `w[j]` of one `(query, head hh)` over its `K` indexed keys (0 for
+/// `-1`); all 0 when no key is valid. `qh` is the query's head slice, `kd` all keys, `base` the
+/// first key row of the query's sample.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn weights<E: CpuFloat>(
+    idx: &[i64],
+    qh: &[E],
+    scale: E,
+    kd: &[E],
+    base: usize,
+    h: usize,
+    hh: usize,
+    w: &mut [E],
+) {
+    let e = qh.len();
+    let mut mx = E::neg_infinity();
+    for (&i, wj) in idx.iter().zip(w.iter_mut()) {
+        if i < 0 {
+            continue;
+        }
+        let kr = ((base + i as usize) * h + hh) * e;
+        *wj = dot(qh, &kd[kr..kr + e]) * scale;
+        if *wj > mx {
+            mx = *wj;
+        }
+    }
+    if mx == E::neg_infinity() {
+        w.iter_mut().for_each(|x| *x = E::zero());
+        return;
+    }
+    let mut s = E::zero();
+    for (&i, wj) in idx.iter().zip(w.iter_mut()) {
+        *wj = if i < 0 { E::zero() } else { (*wj - mx).exp() };
+        s += *wj;
+    }
+    let inv = E::one() / s;
+    w.iter_mut().for_each(|x| *x = *x * inv);
+}
+
+/// Forward: `[b, n, h, ev]`.
+pub fn gather_attention<E: CpuFloat>(
+    q: &CpuTensor<E>,
+    k: &CpuTensor<E>,
+    v: &CpuTensor<E>,
+    index: &CpuTensor<i64>,
+    scale: f64,
+) -> CpuTensor<E> {
+    let (b, n, kk, m, h, e, ev) = dims(q, k, v, index);
+    let mut out = vec![E::zero(); b * n * h * ev];
+    if out.is_empty() {
+        return CpuTensor::new(out, vec![b, n, h, ev]);
+    }
+    let scale = E::from_f64_lossy(scale);
+    let (qd, kd, vd, id) = (q.data(), k.data(), v.data(), index.data());
+    out.par_chunks_mut(h * ev).enumerate().for_each_init(
+        || vec![E::zero(); kk],
+        |w, (r, o)| {
+            let s = r / n;
+            let idx = &id[r * kk..(r + 1) * kk];
+            for hh in 0..h {
+                let qh = &qd[(r * h + hh) * e..(r * h + hh + 1) * e];
+                weights(idx, qh, scale, kd, s * m, h, hh, w);
+                let oh = &mut o[hh * ev..(hh + 1) * ev];
+                for (&i, &wj) in idx.iter().zip(w.iter()) {
+                    if i < 0 || wj == E::zero() {
+                        continue;
+                    }
+                    let vr = ((s * m + i as usize) * h + hh) * ev;
+                    for (oo, &vv) in oh.iter_mut().zip(&vd[vr..vr + ev]) {
+                        *oo += wj * vv;
+                    }
+                }
+            }
+        },
+    );
+    CpuTensor::new(out, vec![b, n, h, ev])
+}
+
+/// Backward: `(dq, dk, dv)` for upstream `g [b, n, h, ev]`.
+pub fn gather_attention_backward<E: CpuFloat>(
+    q: &CpuTensor<E>,
+    k: &CpuTensor<E>,
+    v: &CpuTensor<E>,
+    index: &CpuTensor<i64>,
+    scale: f64,
+    g: &CpuTensor<E>,
+) -> (CpuTensor<E>, CpuTensor<E>, CpuTensor<E>) {
+    let (b, n, kk, m, h, e, ev) = dims(q, k, v, index);
+    assert_eq!(
+        g.shape,
+        vec![b, n, h, ev],
+        "gather_attention_backward: upstream {:?} vs output [b, n, h, ev] = {:?}",
+        g.shape,
+        [b, n, h, ev]
+    );
+    let scale_e = E::from_f64_lossy(scale);
+    let (qd, kd, vd, id, gd) = (q.data(), k.data(), v.data(), index.data(), g.data());
+    // Work units: (sample, query range); more than one per sample only when samples are few.
+    let threads = rayon::current_num_threads().max(1);
+    let per = if b == 0 {
+        1
+    } else {
+        (2 * threads).div_ceil(b).clamp(1, n.max(1))
+    };
+    let units: Vec<(usize, usize, usize)> = (0..b)
+        .flat_map(|s| (0..per).map(move |c| (s, n * c / per, n * (c + 1) / per)))
+        .filter(|&(_, a, z)| z > a)
+        .collect();
+    struct Part<E> {
+        s: usize,
+        r0: usize,
+        dq: Vec<E>,
+        dk: Vec<E>,
+        dv: Vec<E>,
+    }
+    let parts: Vec<Part<E>> = units
+        .par_iter()
+        .map(|&(s, a, z)| {
+            let mut dq = vec![E::zero(); (z - a) * h * e];
+            let mut dk = vec![E::zero(); m * h * e];
+            let mut dv = vec![E::zero(); m * h * ev];
+            let mut w = vec![E::zero(); kk];
+            let mut dw = vec![E::zero(); kk];
+            for i in a..z {
+                let r = s * n + i;
+                let idx = &id[r * kk..(r + 1) * kk];
+                for hh in 0..h {
+                    let qo = (r * h + hh) * e;
+                    let qh = &qd[qo..qo + e];
+                    let krow = |j: usize| ((s * m + idx[j] as usize) * h + hh) * e;
+                    weights(idx, qh, scale_e, kd, s * m, h, hh, &mut w);
+                    let go = (r * h + hh) * ev;
+                    let gh = &gd[go..go + ev];
+                    let mut wdw = E::zero();
+                    for (j, &ij) in idx.iter().enumerate() {
+                        if ij < 0 || w[j] == E::zero() {
+                            dw[j] = E::zero();
+                            continue;
+                        }
+                        let vr = ((s * m + ij as usize) * h + hh) * ev;
+                        dw[j] = dot(gh, &vd[vr..vr + ev]);
+                        wdw += w[j] * dw[j];
+                        // dv[row] += w_j g
+                        let lr = (ij as usize * h + hh) * ev;
+                        for (d, &gg) in dv[lr..lr + ev].iter_mut().zip(gh) {
+                            *d += w[j] * gg;
+                        }
+                    }
+                    let dqh = &mut dq[((i - a) * h + hh) * e..((i - a) * h + hh + 1) * e];
+                    for (j, &ij) in idx.iter().enumerate() {
+                        if ij < 0 || w[j] == E::zero() {
+                            continue;
+                        }
+                        let ds = w[j] * (dw[j] - wdw) * scale_e;
+                        let kr = krow(j);
+                        for (d, &kv) in dqh.iter_mut().zip(&kd[kr..kr + e]) {
+                            *d += ds * kv;
+                        }
+                        let lr = (ij as usize * h + hh) * e;
+                        for (d, &qv) in dk[lr..lr + e].iter_mut().zip(qh) {
+                            *d += ds * qv;
+                        }
+                    }
+                }
+            }
+            Part {
+                s,
+                r0: s * n + a,
+                dq,
+                dk,
+                dv,
+            }
+        })
+        .collect();
+    let mut dq = vec![E::zero(); b * n * h * e];
+    let mut dk = vec![E::zero(); b * m * h * e];
+    let mut dv = vec![E::zero(); b * m * h * ev];
+    for p in parts {
+        let o = p.r0 * h * e;
+        dq[o..o + p.dq.len()].copy_from_slice(&p.dq);
+        let ko = p.s * m * h * e;
+        for (d, x) in dk[ko..ko + p.dk.len()].iter_mut().zip(&p.dk) {
+            *d += *x;
+        }
+        let vo = p.s * m * h * ev;
+        for (d, x) in dv[vo..vo + p.dv.len()].iter_mut().zip(&p.dv) {
+            *d += *x;
+        }
+    }
+    (
+        CpuTensor::new(dq, vec![b, n, h, e]),
+        CpuTensor::new(dk, vec![b, m, h, e]),
+        CpuTensor::new(dv, vec![b, m, h, ev]),
+    )
+}
