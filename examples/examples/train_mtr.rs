@@ -30,6 +30,7 @@ use ptr_models::metrics::{BreakdownMetrics, MotionMetricsReport};
 use ptr_models::models::mtr::{to_world, IntentionTable, Mtr, MtrConfig};
 use ptr_models::scenario::synth::{write_dataset, SynthConfig};
 use ptr_models::scenario::{DatasetReader, Scenario};
+use ptr_models::train::mtr::headline_metrics;
 use ptr_models::train::{evaluate_mtr, predict_mtr, MtrSource, Trainer, TrainerConfig};
 use ptr_models::viz::{build_scene, PredictedModes, SceneOptions};
 use rand::rngs::StdRng;
@@ -81,6 +82,17 @@ struct Args {
     /// Map polylines per center agent (MTR: 768; 64 keeps a CPU step about 6x cheaper than 256).
     #[arg(long, default_value_t = 64)]
     polylines: usize,
+    /// Linear learning-rate warm-up steps (default: 0 for `full`, 20 otherwise).
+    #[arg(long)]
+    warmup: Option<u64>,
+    /// Cosine learning-rate decay over this many steps instead of MTR's epoch step decay
+    /// (default for --quick with a non-full config: the steps the time budget is expected to allow).
+    #[arg(long)]
+    cosine_steps: Option<u64>,
+    /// Evaluate on (up to 40 of) the held-out scenes every this many epochs (0: never; default:
+    /// 1 with --quick, else 0); the headline metrics go to the JSONL log and stderr.
+    #[arg(long)]
+    eval_every: Option<u64>,
     /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
     #[arg(long)]
     png: Option<PathBuf>,
@@ -326,7 +338,9 @@ fn main() -> Result<(), Box<dyn Error>> {
         lr: a.lr.unwrap_or(if cfg.name == "full" { 1e-4 } else { 1e-3 }),
         seed: a.seed,
         log_every: 10,
-        eval_every: 0,
+        eval_every: a.eval_every.unwrap_or(u64::from(a.quick)),
+        warmup_steps: a.warmup.unwrap_or(if cfg.name == "full" { 0 } else { 20 }),
+        cosine_steps: a.cosine_steps,
         max_seconds: Some(budget),
         out_dir: Some(a.out.clone()),
         ..TrainerConfig::default()
@@ -348,7 +362,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     };
     let t0 = Instant::now();
     let steps0 = trainer.state.scenes_seen;
-    trainer.fit(&source, &mut |_, _| Ok(BTreeMap::new()))?;
+    let eval_set: Vec<Scenario> = val.iter().take(40).cloned().collect();
+    trainer.fit(&source, &mut |m, _| {
+        Ok(headline_metrics(&evaluate_mtr(m, &eval_set, &sample, 8)?))
+    })?;
     let train_s = t0.elapsed().as_secs_f64();
     let scenes = trainer.state.scenes_seen - steps0;
     eprintln!(
@@ -394,7 +411,11 @@ fn main() -> Result<(), Box<dyn Error>> {
     if a.quick {
         println!(
             "{}",
-            serde_json::json!({"model": report.average, "constant_velocity": cv.average})
+            serde_json::json!({
+                "model": report.average,
+                "constant_velocity": cv.average,
+                "headline": {"model": headline_metrics(&report), "constant_velocity": headline_metrics(&cv)},
+            })
         );
     }
     Ok(())

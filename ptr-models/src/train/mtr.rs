@@ -230,3 +230,29 @@ pub fn evaluate_mtr<B: Backend, H: MtrHooks<B>>(
     }
     ev.finish(true).map_err(|e| e.to_string())
 }
+
+/// The headline numbers of a report: the `average` minADE, minFDE and miss rate, and the 8 s ones
+/// (`*_15` breakdowns: the 15th 2 Hz step is 8 s) averaged over the object types present, as
+/// `min_ade`, `min_fde`, `miss_rate`, `min_ade_8s`, `miss_rate_8s`.
+pub fn headline_metrics(report: &MotionMetricsReport) -> BTreeMap<String, f64> {
+    let mut m = BTreeMap::new();
+    m.insert("min_ade".into(), report.average.min_ade);
+    m.insert("min_fde".into(), report.average.min_fde);
+    m.insert("miss_rate".into(), report.average.miss_rate);
+    let at8: Vec<_> = report
+        .breakdowns
+        .iter()
+        .filter(|(k, v)| k.ends_with("_15") && !v.is_empty())
+        .map(|(_, v)| v)
+        .collect();
+    let n = at8.len().max(1) as f64;
+    m.insert(
+        "min_ade_8s".into(),
+        at8.iter().map(|v| v.min_ade).sum::<f64>() / n,
+    );
+    m.insert(
+        "miss_rate_8s".into(),
+        at8.iter().map(|v| v.miss_rate).sum::<f64>() / n,
+    );
+    m
+}

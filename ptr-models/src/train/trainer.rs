@@ -61,6 +61,12 @@ pub struct TrainerConfig {
     pub lr_gamma: f64,
     pub lr_min_factor: f64,
     pub grad_clip: f64,
+    /// Linear learning-rate warm-up over the first this many steps (0: none, as MTR).
+    pub warmup_steps: u64,
+    /// Cosine decay from `lr` to `lr * lr_min_factor` over this many steps (counted from step 0,
+    /// warm-up included), replacing the step decay by epoch (None: MTR's step decay). For short
+    /// CPU runs, where an epoch-based schedule never fires.
+    pub cosine_steps: Option<u64>,
     pub seed: u64,
     /// Progress line and JSONL record every this many steps.
     pub log_every: u64,
@@ -88,6 +94,8 @@ impl Default for TrainerConfig {
             lr_gamma: s.gamma,
             lr_min_factor: s.min_factor,
             grad_clip: 1000.0,
+            warmup_steps: 0,
+            cosine_steps: None,
             seed: 0,
             log_every: 10,
             eval_every: 0,
@@ -109,6 +117,24 @@ impl TrainerConfig {
             min_factor: self.lr_min_factor,
         }
         .lr(epoch as f64)
+    }
+
+    /// The learning rate of step `step` (0-based) in `epoch`: the cosine schedule when set, else
+    /// the step decay by epoch, times the linear warm-up factor.
+    pub fn lr_at_step(&self, epoch: u64, step: u64) -> f64 {
+        let base = match self.cosine_steps {
+            Some(n) if n > 0 => {
+                let f = (step as f64 / n as f64).min(1.0);
+                let lo = self.lr_min_factor;
+                self.lr * (lo + (1.0 - lo) * 0.5 * (1.0 + (std::f64::consts::PI * f).cos()))
+            }
+            _ => self.lr_at(epoch),
+        };
+        if step < self.warmup_steps {
+            base * (step + 1) as f64 / self.warmup_steps as f64
+        } else {
+            base
+        }
     }
 }
 
@@ -261,7 +287,6 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
         while self.state.epoch < self.config.epochs {
             let epoch = self.state.epoch;
             let nb = data.num_batches(epoch);
-            let lr = self.config.lr_at(epoch);
             let first = self.state.batch_in_epoch;
             for (off, item) in data.batches(epoch, first).enumerate() {
                 let bi = first + off;
@@ -290,6 +315,7 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 if !norm.is_finite() {
                     return Err(non_finite("gradient norm", norm));
                 }
+                let lr = self.config.lr_at_step(epoch, self.state.step);
                 self.optim.step(lr, &mut self.model, &grads);
                 drop(grads);
                 let scenes = M::num_scenes(&batch);
