@@ -5,7 +5,10 @@
 //! it and constant velocity with the WOMD metrics on held-out synthetic scenes, prints both metric
 //! tables and writes a PNG of one held-out prediction. Options:
 //!
-//! - `--data GLOB` train on WOMD shards (`--val GLOB` for held-out shards; default: the last 10 %);
+//! - `--data GLOB` train on WOMD shards (`--val GLOB` for held-out shards; default: the last 10 %).
+//!   Limit: every scenario of the glob is decoded into memory before training (the loader shuffles
+//!   over the whole set), so memory grows with the number of scenes: use a glob of a few shards,
+//!   not the whole training split;
 //! - `--config NAME|FILE` model config (`full`, `small`, `tiny` or a JSON file of `MtrConfig`);
 //! - `--resume DIR` continue from a checkpoint (a run's `--out` or a checkpoint directory);
 //! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
@@ -65,6 +68,12 @@ struct Args {
     quick: bool,
     #[arg(long)]
     epochs: Option<u64>,
+    /// Sum the classification loss over the center agents as MTR's code does (default: mean).
+    #[arg(long)]
+    official_cls_sum: bool,
+    /// Stop after this many optimizer steps (besides the time budget).
+    #[arg(long)]
+    max_steps: Option<u64>,
     /// Training time budget in seconds.
     #[arg(long)]
     max_seconds: Option<f64>,
@@ -262,7 +271,10 @@ fn draw(
 fn main() -> Result<(), Box<dyn Error>> {
     let a = Args::parse();
     std::fs::create_dir_all(&a.out)?;
-    let cfg = model_config(&a.config)?;
+    let mut cfg = model_config(&a.config)?;
+    if a.official_cls_sum {
+        cfg.loss.official_cls_sum = true;
+    }
     let (n_train, n_val, budget) = if a.quick {
         (
             a.train_scenes.unwrap_or(240),
@@ -342,6 +354,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         warmup_steps: a.warmup.unwrap_or(if cfg.name == "full" { 0 } else { 20 }),
         cosine_steps: a.cosine_steps,
         max_seconds: Some(budget),
+        max_steps: a.max_steps,
         out_dir: Some(a.out.clone()),
         ..TrainerConfig::default()
     };

@@ -1,7 +1,7 @@
 //! MTR training end to end on small synthetic sets: the loss falls; resuming from a checkpoint
 //! continues with the same losses as an uninterrupted run; a non-finite loss stops with the batch
-//! named; and (longer, see its doc) a trained small model beats constant velocity on held-out
-//! scenes in minADE and 8 s miss rate.
+//! named; and (a few minutes) a trained tiny model beats constant velocity on held-out scenes in
+//! minADE and 8 s miss rate.
 
 mod support;
 
@@ -13,6 +13,7 @@ use ptr_models::features::batch::MtrBatch;
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::models::mtr::{Mtr, MtrConfig};
+use ptr_models::train::mtr::headline_metrics;
 use ptr_models::train::{evaluate_mtr, BatchSource, MtrSource, TrainError, Trainer, TrainerConfig};
 use support::mtr as s;
 
@@ -185,48 +186,69 @@ fn non_finite_loss_stops_and_names_the_batch() {
     let _ = std::fs::remove_dir_all(out);
 }
 
-/// Takes a few minutes in a debug build; run with `cargo test -p ptr-tests --release -- --ignored`.
+/// The end-to-end acceptance check of issue 7: the `tiny` MTR trained for `STEPS` steps (batch 4,
+/// AdamW lr 1e-2 with a 20-step linear warm-up and a cosine decay, MTR's global-norm clip 1000)
+/// on `TRAIN` synthetic scenes beats constant velocity on `VAL` held-out synthetic scenes (other
+/// seeds) in minADE (the `average` breakdown) and in the 8 s miss rate (mean over the object
+/// types present). Deterministic (seeded data, init and batch order); a few minutes on 2 cores.
+/// The learning curve goes to stderr.
 #[test]
-#[ignore = "trains a small MTR for minutes; the fast loss test above covers learning in CI"]
-fn small_mtr_beats_constant_velocity_on_held_out_scenes() {
-    let train = s::scenes(160, 100);
-    let val = s::scenes(30, 200);
-    let sc = s::sample_config(128);
-    let cfg = MtrConfig::small();
-    let model: Mtr<B> = cfg.init(s::intention(&train, &sc, 64), &Default::default(), 0);
+fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
+    const STEPS: u64 = 960;
+    const TRAIN: usize = 240;
+    const VAL: usize = 40;
+    const POLYLINES: usize = 48;
+    let train = s::scenes(TRAIN, 100);
+    let val = s::scenes(VAL, 200);
+    let sc = s::sample_config(POLYLINES);
+    let cfg = MtrConfig::tiny();
+    let k = cfg.decoder.num_intention_points;
+    let model: Mtr<B> = cfg.init(s::intention(&train, &sc, k), &Default::default(), 0);
     let tcfg = TrainerConfig {
-        epochs: 6,
-        lr: 1e-3,
-        progress: true,
+        epochs: 1000,
+        lr: 1e-2,
+        warmup_steps: 20,
+        cosine_steps: Some(STEPS),
+        max_steps: Some(STEPS),
+        progress: false,
         ..TrainerConfig::default()
     };
     let mut t = Trainer::new(model, tcfg).unwrap();
-    t.fit(&source(train, 128, 4, 0), &mut |_, _| Ok(BTreeMap::new()))
-        .unwrap();
-    let m = evaluate_mtr(&t.model, &val, &sc, 8).unwrap();
-    let cv = evaluate_baseline(
-        val.into_iter().map(Ok),
-        Baseline::ConstantVelocity,
-        false,
-        false,
-    )
-    .unwrap()
-    .report;
-    eprintln!("model {:?}\ncv {:?}", m.average, cv.average);
-    assert!(m.average.min_ade < cv.average.min_ade);
-    let mr8 = |r: &ptr_models::metrics::MotionMetricsReport| {
-        let v: Vec<f64> = r
-            .breakdowns
-            .iter()
-            .filter(|(k, b)| k.ends_with("_15") && !b.is_empty())
-            .map(|(_, b)| b.miss_rate)
-            .collect();
-        v.iter().sum::<f64>() / v.len() as f64
-    };
+    t.fit(&source(train, POLYLINES, 4, 0), &mut |_, _| {
+        Ok(BTreeMap::new())
+    })
+    .unwrap();
+    let curve: Vec<String> = t
+        .losses
+        .chunks(40)
+        .map(|c| format!("{}: {:.1}", c[c.len() - 1].0, mean(c)))
+        .collect();
+    eprintln!("mean loss by 40 steps: {}", curve.join(", "));
+    let first = mean(&t.losses[..20]);
+    let last = mean(&t.losses[t.losses.len() - 20..]);
+    assert!(last < 0.1 * first, "loss {first} -> {last}");
+    let m = headline_metrics(&evaluate_mtr(&t.model, &val, &sc, 8).unwrap());
+    let cv = headline_metrics(
+        &evaluate_baseline(
+            val.into_iter().map(Ok),
+            Baseline::ConstantVelocity,
+            false,
+            false,
+        )
+        .unwrap()
+        .report,
+    );
+    eprintln!("model {m:?}\nconstant velocity {cv:?}");
     assert!(
-        mr8(&m) < mr8(&cv),
-        "8 s miss rate {} vs {}",
-        mr8(&m),
-        mr8(&cv)
+        m["min_ade"] < cv["min_ade"],
+        "minADE {} vs constant velocity {}",
+        m["min_ade"],
+        cv["min_ade"]
+    );
+    assert!(
+        m["miss_rate_8s"] < cv["miss_rate_8s"],
+        "8 s miss rate {} vs constant velocity {}",
+        m["miss_rate_8s"],
+        cv["miss_rate_8s"]
     );
 }
