@@ -12,8 +12,10 @@
 //! - `--config NAME|FILE` model config (`full`, `small`, `tiny` or a JSON file of `MtrConfig`);
 //! - `--resume DIR` continue from a checkpoint (a run's `--out` or a checkpoint directory);
 //! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
-//! - `--quick` about two minutes of training, ending with one JSON line
-//!   `{"model": {...}, "constant_velocity": {...}}` of the `average` metrics.
+//! - `--quick` the `tiny` MTR for 480 steps (batch 4, lr 1e-2, 20 warm-up steps, cosine decay;
+//!   about two to three minutes on 2 cores, capped at 170 s), evaluated every epoch, ending with
+//!   one JSON line `{"model": {...}, "constant_velocity": {...}, "headline": {...}}` of the
+//!   `average` metrics (and the 8 s ones under `headline`).
 //! - `--features wgpu` (a cargo feature) trains on the wgpu backend instead of the CPU one.
 
 use std::collections::BTreeMap;
@@ -55,15 +57,15 @@ struct Args {
     /// Held-out shards (glob); default: the last 10 % of --data, or synthetic held-out scenes.
     #[arg(long)]
     val: Option<String>,
-    /// Model config: full, small, tiny or a JSON file.
-    #[arg(long, default_value = "small")]
-    config: String,
+    /// Model config: full, small, tiny or a JSON file (default: tiny with --quick, else small).
+    #[arg(long)]
+    config: Option<String>,
     /// Continue from a checkpoint directory (or a run's --out).
     #[arg(long)]
     resume: Option<PathBuf>,
     #[arg(long, default_value = "target/train_mtr")]
     out: PathBuf,
-    /// About two minutes of training; ends with one JSON line of average metrics.
+    /// About two minutes of training (tiny, 480 steps); ends with one JSON line of average metrics.
     #[arg(long)]
     quick: bool,
     #[arg(long)]
@@ -88,14 +90,15 @@ struct Args {
     lr: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Map polylines per center agent (MTR: 768; 64 keeps a CPU step about 6x cheaper than 256).
-    #[arg(long, default_value_t = 64)]
-    polylines: usize,
+    /// Map polylines per center agent (MTR: 768; default: 48 with --quick, else 64, which keep a
+    /// CPU step several times cheaper than 256).
+    #[arg(long)]
+    polylines: Option<usize>,
     /// Linear learning-rate warm-up steps (default: 0 for `full`, 20 otherwise).
     #[arg(long)]
     warmup: Option<u64>,
     /// Cosine learning-rate decay over this many steps instead of MTR's epoch step decay
-    /// (default for --quick with a non-full config: the steps the time budget is expected to allow).
+    /// (default with --quick: over its 480 steps).
     #[arg(long)]
     cosine_steps: Option<u64>,
     /// Evaluate on (up to 40 of) the held-out scenes every this many epochs (0: never; default:
@@ -271,15 +274,19 @@ fn draw(
 fn main() -> Result<(), Box<dyn Error>> {
     let a = Args::parse();
     std::fs::create_dir_all(&a.out)?;
-    let mut cfg = model_config(&a.config)?;
+    let config = a
+        .config
+        .clone()
+        .unwrap_or_else(|| if a.quick { "tiny" } else { "small" }.to_string());
+    let mut cfg = model_config(&config)?;
     if a.official_cls_sum {
         cfg.loss.official_cls_sum = true;
     }
     let (n_train, n_val, budget) = if a.quick {
         (
             a.train_scenes.unwrap_or(240),
-            a.val_scenes.unwrap_or(60),
-            a.max_seconds.unwrap_or(110.0),
+            a.val_scenes.unwrap_or(40),
+            a.max_seconds.unwrap_or(170.0),
         )
     } else {
         (
@@ -316,7 +323,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     );
     let sample = SampleConfig {
         mtr: MtrFeatureConfig {
-            num_of_src_polylines: a.polylines,
+            num_of_src_polylines: a.polylines.unwrap_or(if a.quick { 48 } else { 64 }),
             ..MtrFeatureConfig::default()
         },
         ..SampleConfig::default()
@@ -345,16 +352,25 @@ fn main() -> Result<(), Box<dyn Error>> {
     let device = Default::default();
     let model: Mtr<B> = cfg.init(intention, &device, a.seed);
     eprintln!("MTR `{}`: {} parameters", cfg.name, model.num_params());
+    // --quick: a fixed step budget (the time budget stays a safety limit).
+    let quick_steps = a.quick.then_some(480);
     let tcfg = TrainerConfig {
         epochs: a.epochs.unwrap_or(1000),
-        lr: a.lr.unwrap_or(if cfg.name == "full" { 1e-4 } else { 1e-3 }),
+        // Short CPU runs: MTR's 1e-4 (tuned for 30 epochs of WOMD) barely moves a small model in
+        // a few hundred steps; 1e-2 with warm-up and cosine decay is the best of 1e-3, 3e-3, 1e-2
+        // on the tiny config (the note's learning curves).
+        lr: a.lr.unwrap_or(match (cfg.name.as_str(), a.quick) {
+            ("full", _) => 1e-4,
+            (_, true) => 1e-2,
+            _ => 1e-3,
+        }),
         seed: a.seed,
         log_every: 10,
         eval_every: a.eval_every.unwrap_or(u64::from(a.quick)),
         warmup_steps: a.warmup.unwrap_or(if cfg.name == "full" { 0 } else { 20 }),
-        cosine_steps: a.cosine_steps,
+        cosine_steps: a.cosine_steps.or(quick_steps),
         max_seconds: Some(budget),
-        max_steps: a.max_steps,
+        max_steps: a.max_steps.or(quick_steps),
         out_dir: Some(a.out.clone()),
         ..TrainerConfig::default()
     };
