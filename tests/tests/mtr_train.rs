@@ -192,7 +192,7 @@ fn non_finite_loss_stops_and_names_the_batch() {
 /// seeds) in minADE (the `average` breakdown) and in minADE at 8 s (mean over the object types
 /// present). Deterministic (seeded data, init and batch order); 16 min
 /// in the dev profile on 2 cores shared with two other builds (load 7-9), so a few minutes on an
-/// idle 2-core machine. The learning curve goes to stderr.
+/// idle 2-core machine (estimated). The learning curve goes to stderr.
 #[test]
 fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
     const STEPS: u64 = 960;
