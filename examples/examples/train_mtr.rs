@@ -5,12 +5,17 @@
 //! it and constant velocity with the WOMD metrics on held-out synthetic scenes, prints both metric
 //! tables and writes a PNG of one held-out prediction. Options:
 //!
-//! - `--data GLOB` train on WOMD shards (`--val GLOB` for held-out shards; default: the last 10 %);
+//! - `--data GLOB` train on WOMD shards (`--val GLOB` for held-out shards; default: the last 10 %).
+//!   Limit: every scenario of the glob is decoded into memory before training (the loader shuffles
+//!   over the whole set), so memory grows with the number of scenes: use a glob of a few shards,
+//!   not the whole training split;
 //! - `--config NAME|FILE` model config (`full`, `small`, `tiny` or a JSON file of `MtrConfig`);
 //! - `--resume DIR` continue from a checkpoint (a run's `--out` or a checkpoint directory);
 //! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
-//! - `--quick` about two minutes of training, ending with one JSON line
-//!   `{"model": {...}, "constant_velocity": {...}}` of the `average` metrics.
+//! - `--quick` the `tiny` MTR for 480 steps (batch 4, lr 1e-2, 20 warm-up steps, cosine decay;
+//!   about two to three minutes on 2 cores, capped at 170 s), evaluated every epoch, ending with
+//!   one JSON line `{"model": {...}, "constant_velocity": {...}, "headline": {...}}` of the
+//!   `average` metrics (and the 8 s ones under `headline`).
 //! - `--features wgpu` (a cargo feature) trains on the wgpu backend instead of the CPU one.
 
 use std::collections::BTreeMap;
@@ -30,6 +35,7 @@ use ptr_models::metrics::{BreakdownMetrics, MotionMetricsReport};
 use ptr_models::models::mtr::{to_world, IntentionTable, Mtr, MtrConfig};
 use ptr_models::scenario::synth::{write_dataset, SynthConfig};
 use ptr_models::scenario::{DatasetReader, Scenario};
+use ptr_models::train::mtr::headline_metrics;
 use ptr_models::train::{evaluate_mtr, predict_mtr, MtrSource, Trainer, TrainerConfig};
 use ptr_models::viz::{build_scene, PredictedModes, SceneOptions};
 use rand::rngs::StdRng;
@@ -51,19 +57,25 @@ struct Args {
     /// Held-out shards (glob); default: the last 10 % of --data, or synthetic held-out scenes.
     #[arg(long)]
     val: Option<String>,
-    /// Model config: full, small, tiny or a JSON file.
-    #[arg(long, default_value = "small")]
-    config: String,
+    /// Model config: full, small, tiny or a JSON file (default: tiny with --quick, else small).
+    #[arg(long)]
+    config: Option<String>,
     /// Continue from a checkpoint directory (or a run's --out).
     #[arg(long)]
     resume: Option<PathBuf>,
     #[arg(long, default_value = "target/train_mtr")]
     out: PathBuf,
-    /// About two minutes of training; ends with one JSON line of average metrics.
+    /// About two minutes of training (tiny, 480 steps); ends with one JSON line of average metrics.
     #[arg(long)]
     quick: bool,
     #[arg(long)]
     epochs: Option<u64>,
+    /// Sum the classification loss over the center agents as MTR's code does (default: mean).
+    #[arg(long)]
+    official_cls_sum: bool,
+    /// Stop after this many optimizer steps (besides the time budget).
+    #[arg(long)]
+    max_steps: Option<u64>,
     /// Training time budget in seconds.
     #[arg(long)]
     max_seconds: Option<f64>,
@@ -78,9 +90,21 @@ struct Args {
     lr: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Map polylines per center agent (MTR: 768; 64 keeps a CPU step about 6x cheaper than 256).
-    #[arg(long, default_value_t = 64)]
-    polylines: usize,
+    /// Map polylines per center agent (MTR: 768; default: 48 with --quick, else 64, which keep a
+    /// CPU step several times cheaper than 256).
+    #[arg(long)]
+    polylines: Option<usize>,
+    /// Linear learning-rate warm-up steps (default: 0 for `full`, 20 otherwise).
+    #[arg(long)]
+    warmup: Option<u64>,
+    /// Cosine learning-rate decay over this many steps instead of MTR's epoch step decay
+    /// (default with --quick: over its 480 steps).
+    #[arg(long)]
+    cosine_steps: Option<u64>,
+    /// Evaluate on (up to 40 of) the held-out scenes every this many epochs (0: never; default:
+    /// 1 with --quick, else 0); the headline metrics go to the JSONL log and stderr.
+    #[arg(long)]
+    eval_every: Option<u64>,
     /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
     #[arg(long)]
     png: Option<PathBuf>,
@@ -250,12 +274,19 @@ fn draw(
 fn main() -> Result<(), Box<dyn Error>> {
     let a = Args::parse();
     std::fs::create_dir_all(&a.out)?;
-    let cfg = model_config(&a.config)?;
+    let config = a
+        .config
+        .clone()
+        .unwrap_or_else(|| if a.quick { "tiny" } else { "small" }.to_string());
+    let mut cfg = model_config(&config)?;
+    if a.official_cls_sum {
+        cfg.loss.official_cls_sum = true;
+    }
     let (n_train, n_val, budget) = if a.quick {
         (
             a.train_scenes.unwrap_or(240),
-            a.val_scenes.unwrap_or(60),
-            a.max_seconds.unwrap_or(110.0),
+            a.val_scenes.unwrap_or(40),
+            a.max_seconds.unwrap_or(170.0),
         )
     } else {
         (
@@ -292,7 +323,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     );
     let sample = SampleConfig {
         mtr: MtrFeatureConfig {
-            num_of_src_polylines: a.polylines,
+            num_of_src_polylines: a.polylines.unwrap_or(if a.quick { 48 } else { 64 }),
             ..MtrFeatureConfig::default()
         },
         ..SampleConfig::default()
@@ -321,13 +352,25 @@ fn main() -> Result<(), Box<dyn Error>> {
     let device = Default::default();
     let model: Mtr<B> = cfg.init(intention, &device, a.seed);
     eprintln!("MTR `{}`: {} parameters", cfg.name, model.num_params());
+    // --quick: a fixed step budget (the time budget stays a safety limit).
+    let quick_steps = a.quick.then_some(480);
     let tcfg = TrainerConfig {
         epochs: a.epochs.unwrap_or(1000),
-        lr: a.lr.unwrap_or(if cfg.name == "full" { 1e-4 } else { 1e-3 }),
+        // Short CPU runs: MTR's 1e-4 (tuned for 30 epochs of WOMD) barely moves a small model in
+        // a few hundred steps; 1e-2 with warm-up and cosine decay is the best of 1e-3, 3e-3, 1e-2
+        // on the tiny config (the note's learning curves).
+        lr: a.lr.unwrap_or(match (cfg.name.as_str(), a.quick) {
+            ("full", _) => 1e-4,
+            (_, true) => 1e-2,
+            _ => 1e-3,
+        }),
         seed: a.seed,
         log_every: 10,
-        eval_every: 0,
+        eval_every: a.eval_every.unwrap_or(u64::from(a.quick)),
+        warmup_steps: a.warmup.unwrap_or(if cfg.name == "full" { 0 } else { 20 }),
+        cosine_steps: a.cosine_steps.or(quick_steps),
         max_seconds: Some(budget),
+        max_steps: a.max_steps.or(quick_steps),
         out_dir: Some(a.out.clone()),
         ..TrainerConfig::default()
     };
@@ -348,7 +391,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     };
     let t0 = Instant::now();
     let steps0 = trainer.state.scenes_seen;
-    trainer.fit(&source, &mut |_, _| Ok(BTreeMap::new()))?;
+    let eval_set: Vec<Scenario> = val.iter().take(40).cloned().collect();
+    trainer.fit(&source, &mut |m, _| {
+        Ok(headline_metrics(&evaluate_mtr(m, &eval_set, &sample, 8)?))
+    })?;
     let train_s = t0.elapsed().as_secs_f64();
     let scenes = trainer.state.scenes_seen - steps0;
     eprintln!(
@@ -394,7 +440,11 @@ fn main() -> Result<(), Box<dyn Error>> {
     if a.quick {
         println!(
             "{}",
-            serde_json::json!({"model": report.average, "constant_velocity": cv.average})
+            serde_json::json!({
+                "model": report.average,
+                "constant_velocity": cv.average,
+                "headline": {"model": headline_metrics(&report), "constant_velocity": headline_metrics(&cv)},
+            })
         );
     }
     Ok(())
