@@ -1,13 +1,15 @@
 //! `impl Backend for CpuBackend<E>`: thin generic glue from the trait to the kernels; the heavy
 //! loops live in the kernel modules. Fused overrides: tanh, sigmoid, relu, gelu, elu, softplus,
-//! softmax (+ backward), log_softmax, masked softmax, layer norm (+ backward), strided matmul_t,
-//! top-k by partial selection.
+//! softmax (+ backward), log_softmax, masked softmax, layer norm (+ backward), scaled dot-product
+//! attention (+ backward, `attention.rs`), strided matmul_t, top-k by partial selection.
 
+use crate::attention::Attn;
 use crate::element::CpuFloat;
 use crate::elementwise::{map, map_same, where3, zip, zip_same};
+use crate::strided::broadcast_strides;
 use crate::tensor::CpuTensor;
 use crate::{fused, index, layout, matmul, reduce, sort};
-use ptr_core::backend::Backend;
+use ptr_core::backend::{AttnMask, Backend};
 use ptr_core::ops::{BinaryOp, BoolBinaryOp, CmpOp, IntBinaryOp, ScalarOp, UnaryOp};
 use ptr_core::shape::broadcast_shapes;
 use std::marker::PhantomData;
@@ -73,6 +75,56 @@ fn binary_fn<E: CpuFloat>(op: BinaryOp) -> fn(E, E) -> E {
 
 fn gamma_slice<E: CpuFloat>(g: &Option<CpuTensor<E>>) -> Option<&[E]> {
     g.as_ref().map(|t| t.data())
+}
+
+/// The mask parts of an attention call: key padding `[b, nk]` and the additive mask broadcast to
+/// the scores' shape (its data and strides).
+type AttnMaskParts<E> = (Option<CpuTensor<bool>>, Option<(CpuTensor<E>, [usize; 4])>);
+
+fn attn_mask_parts<E: CpuFloat>(
+    mask: AttnMask<CpuBackend<E>>,
+    scores: [usize; 4],
+) -> AttnMaskParts<E> {
+    let add = |a: CpuTensor<E>| {
+        let st = broadcast_strides(&a.shape, &scores);
+        (a, [st[0], st[1], st[2], st[3]])
+    };
+    match mask {
+        AttnMask::None => (None, None),
+        AttnMask::KeyPadding(kp) => (Some(kp), None),
+        AttnMask::Additive(a) => (None, Some(add(a))),
+        AttnMask::Both(kp, a) => (Some(kp), Some(add(a))),
+    }
+}
+
+/// Runs `f` on the fused attention kernel's arguments, or returns `None` for the degenerate shapes
+/// (empty head dims) that the composite handles.
+fn with_attn<E: CpuFloat, R>(
+    q: &CpuTensor<E>,
+    k: &CpuTensor<E>,
+    v: &CpuTensor<E>,
+    mask: AttnMask<CpuBackend<E>>,
+    scale: f64,
+    f: impl FnOnce(&Attn<'_, E>) -> R,
+) -> R {
+    let (b, h, nq, d) = (q.shape[0], q.shape[1], q.shape[2], q.shape[3]);
+    let (nk, dv) = (k.shape[2], v.shape[3]);
+    let (kp, add) = attn_mask_parts(mask, [b, h, nq, nk]);
+    let args = Attn {
+        q: q.data(),
+        k: k.data(),
+        v: v.data(),
+        b,
+        h,
+        nq,
+        nk,
+        d,
+        dv,
+        key_padding: kp.as_ref().map(|t| t.data()),
+        additive: add.as_ref().map(|(t, st)| (t.data(), *st)),
+        scale: E::from_f64_lossy(scale),
+    };
+    f(&args)
 }
 
 impl<E: CpuFloat> Backend for CpuBackend<E> {
@@ -275,6 +327,38 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         let m = layout::expand(mask, &x.shape);
         let mf = map(m.data(), |b| if b { E::one() } else { E::zero() });
         fused::masked_softmax(&x, &mf, dim)
+    }
+    fn float_attention(
+        q: CpuTensor<E>,
+        k: CpuTensor<E>,
+        v: CpuTensor<E>,
+        mask: AttnMask<Self>,
+        scale: f64,
+    ) -> CpuTensor<E> {
+        if q.shape[3] == 0 || v.shape[3] == 0 {
+            return ptr_core::composite::attention::<Self>(q, k, v, mask, scale);
+        }
+        let shape = vec![q.shape[0], q.shape[1], q.shape[2], v.shape[3]];
+        let out = with_attn(&q, &k, &v, mask, scale, |a| a.forward());
+        CpuTensor::new(out, shape)
+    }
+    fn float_attention_backward(
+        q: CpuTensor<E>,
+        k: CpuTensor<E>,
+        v: CpuTensor<E>,
+        mask: AttnMask<Self>,
+        scale: f64,
+        g: CpuTensor<E>,
+    ) -> (CpuTensor<E>, CpuTensor<E>, CpuTensor<E>) {
+        if q.shape[3] == 0 || v.shape[3] == 0 {
+            return ptr_core::composite::attention_backward::<Self>(q, k, v, mask, scale, g);
+        }
+        let (dq, dk, dv) = with_attn(&q, &k, &v, mask, scale, |a| a.backward(g.data()));
+        (
+            CpuTensor::new(dq, q.shape.clone()),
+            CpuTensor::new(dk, k.shape.clone()),
+            CpuTensor::new(dv, v.shape.clone()),
+        )
     }
     fn float_layer_norm(
         x: CpuTensor<E>,

@@ -1,5 +1,6 @@
 //! `CpuFloat`: the float elements the CPU backend computes in (f32, f64), with the per-type kernels
-//! that cannot be written generically: GEMM through faer and the error function.
+//! that cannot be written generically: GEMM through faer (whole-matrix, split across the rayon
+//! pool, and a sequential strided form for fused kernels), a fast `exp` and the error function.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -20,8 +21,46 @@ pub trait CpuFloat: FloatElement + std::ops::AddAssign {
         tb: bool,
         par: bool,
     );
+    /// Sequential GEMM on the calling thread over row-major strided blocks:
+    /// `dst = alpha * op(a) @ op(b)` (`dst += ...` when `acc`), `op(a)` `[m, k]` (`a` stored
+    /// `[m, k]`, or `[k, m]` when `ta`, rows `lda` apart), likewise `b` with `ldb`, `dst` rows `ldc`
+    /// apart. Leaves the vector upper state clean.
+    fn gemm_seq(
+        dst: &mut [Self],
+        ldc: usize,
+        a: &[Self],
+        lda: usize,
+        ta: bool,
+        b: &[Self],
+        ldb: usize,
+        tb: bool,
+        m: usize,
+        n: usize,
+        k: usize,
+        alpha: Self,
+        acc: bool,
+    );
+    /// `exp` for the softmax kernels: f32 uses a branch-free polynomial (Cephes `expf`, about
+    /// 1 ulp) that vectorises; f64 keeps the libm `exp` (gradcheck runs in f64).
+    fn exp_fast(self) -> Self;
     /// Error function.
     fn erf(self) -> Self;
+}
+
+/// Below this many multiply-adds a GEMM stays on the calling thread.
+const PAR_MIN_MNK: usize = 1 << 18;
+
+/// Number of parallel parts for an `m x n x k` GEMM on `threads` threads: two per thread for
+/// large products, so that work stealing evens out a thread slowed by other load.
+fn gemm_parts(m: usize, n: usize, k: usize, threads: usize) -> usize {
+    let mnk = m * n * k;
+    if threads <= 1 || mnk < PAR_MIN_MNK {
+        1
+    } else if mnk >= 1 << 25 {
+        2 * threads
+    } else {
+        threads
+    }
 }
 
 macro_rules! gemm_impl {
@@ -55,18 +94,102 @@ macro_rules! gemm_impl {
                 MatRef::from_row_major_slice(b, k, n)
             };
             let c = MatMut::from_row_major_slice_mut(dst, m, n);
-            let p = if par { Par::rayon(0) } else { Par::Seq };
-            matmul(c, Accum::Replace, a, b, 1.0, p);
-            clear_upper_state(par);
+            let parts = if par {
+                gemm_parts(m, n, k, rayon::current_num_threads())
+            } else {
+                1
+            };
+            split_gemm(c, a, b, parts);
+        }
+
+        fn gemm_seq(
+            dst: &mut [$t],
+            ldc: usize,
+            a: &[$t],
+            lda: usize,
+            ta: bool,
+            b: &[$t],
+            ldb: usize,
+            tb: bool,
+            m: usize,
+            n: usize,
+            k: usize,
+            alpha: $t,
+            acc: bool,
+        ) {
+            if m == 0 || n == 0 {
+                return;
+            }
+            // faer 0.24's `from_row_major_slice_with_stride_mut` builds a column-major view (row
+            // stride 1); the transposed column-major form has the intended strides.
+            let c = MatMut::from_column_major_slice_with_stride_mut(dst, n, m, ldc).transpose_mut();
+            if k == 0 {
+                if !acc {
+                    let mut c = c;
+                    c.fill(0.0);
+                }
+                return;
+            }
+            let a: MatRef<'_, $t> = if ta {
+                MatRef::from_row_major_slice_with_stride(a, k, m, lda).transpose()
+            } else {
+                MatRef::from_row_major_slice_with_stride(a, m, k, lda)
+            };
+            let b: MatRef<'_, $t> = if tb {
+                MatRef::from_row_major_slice_with_stride(b, n, k, ldb).transpose()
+            } else {
+                MatRef::from_row_major_slice_with_stride(b, k, n, ldb)
+            };
+            let accum = if acc { Accum::Add } else { Accum::Replace };
+            matmul(c, accum, a, b, alpha, Par::Seq);
+            clear_upper_state(false);
         }
     };
+}
+
+/// `c = a @ b` in `parts` sequential GEMMs over rayon tasks, splitting the larger dim of `c`
+/// recursively. Faer's own threading synchronises its threads with spinning barriers inside each
+/// GEMM, which stalls whenever one thread is descheduled; independent blocks do not.
+fn split_gemm<T: faer::traits::ComplexField + Copy + Send + Sync>(
+    c: MatMut<'_, T>,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    parts: usize,
+) {
+    let (m, n) = (c.nrows(), c.ncols());
+    if parts <= 1 || (m < 64 && n < 64) {
+        matmul(c, Accum::Replace, a, b, T::one_impl(), Par::Seq);
+        clear_upper_state(false);
+        return;
+    }
+    let p0 = parts / 2;
+    // Split points on multiples of 32 rows/columns keep the micro-kernel tiles full.
+    let cut = |len: usize| (((len * p0 / parts) + 16) / 32 * 32).clamp(1, len - 1);
+    if m >= n {
+        let mid = cut(m);
+        let (c0, c1) = c.split_at_row_mut(mid);
+        let (a0, a1) = a.split_at_row(mid);
+        rayon::join(
+            || split_gemm(c0, a0, b, p0),
+            || split_gemm(c1, a1, b, parts - p0),
+        );
+    } else {
+        let mid = cut(n);
+        let (c0, c1) = c.split_at_col_mut(mid);
+        let (b0, b1) = b.split_at_col(mid);
+        rayon::join(
+            || split_gemm(c0, a, b0, p0),
+            || split_gemm(c1, a, b1, parts - p0),
+        );
+    }
 }
 
 /// faer's AVX/AVX-512 kernels can return with the upper halves of the vector registers dirty
 /// (no `vzeroupper`). Code compiled for baseline x86-64 (legacy SSE encoding, as ours is) then
 /// pays a state-transition penalty on every vector instruction on that thread: measured here, a
-/// softmax over 32 M floats went from 0.4 s to 11 s after one parallel GEMM. Clearing the state on
-/// the threads that ran the GEMM (all rayon workers after a parallel one) costs microseconds.
+/// softmax over 32 M floats went from 0.4 s to 11 s after one parallel GEMM. Every GEMM here runs
+/// sequentially on one thread and clears the state on that thread (`all_threads` = false), which
+/// costs one instruction; `all_threads` also clears every rayon worker.
 fn clear_upper_state(all_threads: bool) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -93,6 +216,10 @@ fn zeroupper_checked() {
 
 impl CpuFloat for f32 {
     gemm_impl!(f32);
+    #[inline(always)]
+    fn exp_fast(self) -> f32 {
+        exp_f32(self)
+    }
     #[inline]
     fn erf(self) -> f32 {
         ptr_core::ops::erf_f64(self as f64) as f32
@@ -101,8 +228,74 @@ impl CpuFloat for f32 {
 
 impl CpuFloat for f64 {
     gemm_impl!(f64);
+    #[inline(always)]
+    fn exp_fast(self) -> f64 {
+        self.exp()
+    }
     #[inline]
     fn erf(self) -> f64 {
         ptr_core::ops::erf_f64(self)
+    }
+}
+
+/// `exp(x)` for f32 without libm: `x = n ln2 + r`, `|r| <= ln2 / 2`, a degree-7 polynomial for
+/// `exp(r)` (Cephes `expf` coefficients) and `2^n` assembled in the exponent bits. Rounding uses
+/// the 1.5 * 2^23 trick so the whole body is plain arithmetic and selects, which the compiler
+/// vectorises. Underflow (x < -87.3, including -inf) gives 0, overflow +inf, NaN stays NaN.
+#[inline(always)]
+pub fn exp_f32(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+    const LO: f32 = -87.336_55; // ln(2^-126): smallest normal result
+    const HI: f32 = 88.722_83;
+    let xc = x.clamp(LO, HI);
+    let t = xc * LOG2E + MAGIC;
+    let nf = t - MAGIC;
+    let n = (t.to_bits() as i32).wrapping_sub(MAGIC.to_bits() as i32);
+    let r = xc - nf * LN2_HI - nf * LN2_LO;
+    let mut p = 1.987_569_1e-4f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let e = p * r * r + r + 1.0;
+    // n in [-126, 128]: 2^n as two factors so n = 128 (x near HI) does not overflow the bits.
+    let n1 = n >> 1;
+    let s1 = f32::from_bits(((n1 + 127) as u32) << 23);
+    let s2 = f32::from_bits(((n - n1 + 127) as u32) << 23);
+    let y = e * s1 * s2;
+    let y = if x < LO { 0.0 } else { y };
+    let y = if x > HI { f32::INFINITY } else { y };
+    if x.is_nan() {
+        x
+    } else {
+        y
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exp_f32;
+
+    #[test]
+    fn exp_f32_matches_libm() {
+        // Relative error bound 4 ulp (2.4e-7) over the normal range; the f64 exp is the reference.
+        let mut worst = 0.0f64;
+        let mut x = -87.0f32;
+        while x < 88.5 {
+            let want = (x as f64).exp();
+            let got = exp_f32(x) as f64;
+            worst = worst.max(((got - want) / want).abs());
+            x += 0.0137;
+        }
+        assert!(worst < 2.4e-7, "worst relative error {worst}");
+        assert_eq!(exp_f32(f32::NEG_INFINITY), 0.0);
+        assert_eq!(exp_f32(-100.0), 0.0);
+        assert_eq!(exp_f32(0.0), 1.0);
+        assert_eq!(exp_f32(100.0), f32::INFINITY);
+        assert!(exp_f32(f32::NAN).is_nan());
     }
 }

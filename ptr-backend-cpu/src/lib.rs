@@ -1,7 +1,8 @@
 //! CPU backend: contiguous row-major tensors in `Arc` buffers (copy-on-write), faer matmul, rayon
-//! parallelism for large elementwise ops and reductions, fused softmax and layer norm
+//! parallelism for large elementwise ops and reductions, fused softmax, layer norm and attention
 //! (DESIGN.md section 4).
 
+mod attention;
 mod backend;
 mod element;
 mod elementwise;
@@ -10,6 +11,7 @@ mod index;
 mod layout;
 mod matmul;
 mod reduce;
+mod simd;
 mod sort;
 mod strided;
 mod tensor;

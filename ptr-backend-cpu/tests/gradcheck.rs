@@ -375,6 +375,51 @@ fn composites() -> Rules {
             ))
         },
     ));
+    all.extend(check::<C>(
+        "attention no mask",
+        &[
+            r(&[2, 1, 3, 2], 60),
+            r(&[2, 1, 4, 2], 61),
+            r(&[2, 1, 4, 3], 62),
+        ],
+        &DEV,
+        |x| {
+            flat(attention(
+                &t4(&x[0], [2, 1, 3, 2]),
+                &t4(&x[1], [2, 1, 4, 2]),
+                &t4(&x[2], [2, 1, 4, 3]),
+                Mask::None,
+                Some(0.8),
+            ))
+        },
+    ));
+    // A constant additive mask (with an excluded entry) and key padding: the fused rule.
+    all.extend(check::<C>(
+        "attention both masks, constant additive",
+        &[
+            r(&[2, 2, 3, 2], 63),
+            r(&[2, 2, 4, 2], 64),
+            r(&[2, 2, 4, 2], 65),
+        ],
+        &DEV,
+        |x| {
+            let kp = BoolTensor::<A, 2>::from_vec(
+                vec![false, true, false, false, true, true, true, true],
+                [2, 4],
+                &DEV,
+            );
+            let mut add: Vec<f64> = (0..12).map(|i| (i as f64 * 0.37).sin()).collect();
+            add[5] = f64::NEG_INFINITY;
+            let add = Tensor::<A, 4>::from_vec(add, [1, 1, 3, 4], &DEV);
+            flat(attention(
+                &t4(&x[0], [2, 2, 3, 2]),
+                &t4(&x[1], [2, 2, 4, 2]),
+                &t4(&x[2], [2, 2, 4, 2]),
+                Mask::Both(&kp, &add),
+                None,
+            ))
+        },
+    ));
     all.extend(check::<C>("masked_max", &[r(&[2, 3, 2], 49)], &DEV, |x| {
         let v = BoolTensor::<A, 3>::from_vec(
             vec![true, false, true, false, true, true],

@@ -266,6 +266,19 @@ pub trait Backend: Clone + Copy + Default + Debug + Send + Sync + 'static {
     ) -> Self::FloatPrim {
         composite::attention::<Self>(q, k, v, mask, scale)
     }
+    /// Gradients `(dq, dk, dv)` of [`Backend::float_attention`] given the upstream gradient `g` of
+    /// its output (the additive mask is treated as a constant). Default: recomputes the weights
+    /// with the composite ops.
+    fn float_attention_backward(
+        q: Self::FloatPrim,
+        k: Self::FloatPrim,
+        v: Self::FloatPrim,
+        mask: AttnMask<Self>,
+        scale: f64,
+        g: Self::FloatPrim,
+    ) -> (Self::FloatPrim, Self::FloatPrim, Self::FloatPrim) {
+        composite::attention_backward::<Self>(q, k, v, mask, scale, g)
+    }
     /// Max along `dim` over the entries where `valid` is true (`valid` broadcasts to `x`); 0 where
     /// none is valid (PointNet-style polyline pooling). Keepdim.
     fn float_masked_max(x: Self::FloatPrim, valid: Self::BoolPrim, dim: usize) -> Self::FloatPrim {

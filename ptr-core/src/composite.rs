@@ -236,6 +236,16 @@ pub fn attention<B: Backend>(
     mask: AttnMask<B>,
     scale: f64,
 ) -> FloatPrim<B> {
+    B::float_matmul(attention_weights::<B>(q, k, mask, scale), v)
+}
+
+/// `softmax(q k^T * scale + mask)` over the last dim, `[b, h, n_q, n_k]`.
+pub fn attention_weights<B: Backend>(
+    q: FloatPrim<B>,
+    k: FloatPrim<B>,
+    mask: AttnMask<B>,
+    scale: f64,
+) -> FloatPrim<B> {
     // Scaling q ([.., n_q, d]) instead of the scores ([.., n_q, n_k]) saves a pass over the
     // largest tensor of the op, forward and backward.
     let scores = B::float_matmul_t(scalar::<B>(q, scale, ScalarOp::Mul), k, false, true);
@@ -244,7 +254,7 @@ pub fn attention<B: Backend>(
         let s = B::bool_shape(&kp);
         B::bool_reshape(kp, &[s[0], 1, 1, s[1]])
     };
-    let weights = match mask {
+    match mask {
         AttnMask::None => B::float_softmax(scores, 3),
         AttnMask::KeyPadding(kp) => B::float_masked_softmax(scores, kp_to_mask(kp), 3),
         AttnMask::Additive(add) => {
@@ -256,8 +266,27 @@ pub fn attention<B: Backend>(
             let s = B::float_binary(scores, add, BinaryOp::Add);
             B::float_masked_softmax(s, kp_to_mask(kp), 3)
         }
-    };
-    B::float_matmul(weights, v)
+    }
+}
+
+/// `(dq, dk, dv)` of `attention` for upstream `g`: with weights `p`, `dv = p^T g`,
+/// `ds = p * (g v^T - rowsum(p * g v^T))` (masked entries have `p = 0`, so `ds = 0` there),
+/// `dq = scale ds k`, `dk = scale ds^T q`.
+pub fn attention_backward<B: Backend>(
+    q: FloatPrim<B>,
+    k: FloatPrim<B>,
+    v: FloatPrim<B>,
+    mask: AttnMask<B>,
+    scale: f64,
+    g: FloatPrim<B>,
+) -> (FloatPrim<B>, FloatPrim<B>, FloatPrim<B>) {
+    let p = attention_weights::<B>(q.clone(), k.clone(), mask, scale);
+    let dv = B::float_matmul_t(p.clone(), g.clone(), true, false);
+    let dp = B::float_matmul_t(g, v, false, true);
+    let ds = B::float_softmax_backward(p, dp, 3);
+    let dq = scalar::<B>(B::float_matmul(ds.clone(), k), scale, ScalarOp::Mul);
+    let dk = scalar::<B>(B::float_matmul_t(ds, q, true, false), scale, ScalarOp::Mul);
+    (dq, dk, dv)
 }
 
 /// Softmax of `scores + add` over the last dim where -inf entries of `add` are excluded and rows with

@@ -644,19 +644,7 @@ impl<B: Backend> Backend for Autodiff<B> {
         mask: AttnMask<Self>,
         scale: f64,
     ) -> AdTensor<B> {
-        // Untracked: the inner backend's (possibly fused) attention; tracked: through the primitives.
-        if track(&[&q, &k, &v]).is_none()
-            && !matches!(&mask, AttnMask::Additive(a) | AttnMask::Both(_, a) if a.node.is_some() && grad_enabled())
-        {
-            let m = match mask {
-                AttnMask::None => AttnMask::None,
-                AttnMask::KeyPadding(kp) => AttnMask::KeyPadding(kp),
-                AttnMask::Additive(a) => AttnMask::Additive(a.inner),
-                AttnMask::Both(kp, a) => AttnMask::Both(kp, a.inner),
-            };
-            return AdTensor::untracked(B::float_attention(q.inner, k.inner, v.inner, m, scale));
-        }
-        composite::attention::<Self>(q, k, v, mask, scale)
+        ops_fused::attention(q, k, v, mask, scale)
     }
 
     // ------------------------------------------------------------ int: pass-through

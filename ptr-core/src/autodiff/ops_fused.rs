@@ -2,9 +2,11 @@
 //! rule for fused ops: a fused op either has its own backward rule or is not used when its inputs
 //! are tracked). Each forward calls the inner backend's (possibly fused) kernel once.
 
+use super::graph::grad_enabled;
 use super::ops_core::{add, el, mul, sc, sub, track, tracked, P};
-use super::AdTensor;
-use crate::backend::Backend;
+use super::{AdTensor, Autodiff};
+use crate::backend::{AttnMask, Backend};
+use crate::composite;
 use crate::ops::{BinaryOp, CmpOp, ScalarOp, UnaryOp};
 
 /// Runs an elementwise fused op `f` with a rule `rule(x, y, g)`.
@@ -192,4 +194,40 @@ pub(crate) fn layer_norm<B: Backend>(
 
 fn g_rows(shape: &[usize]) -> usize {
     shape[..shape.len() - 1].iter().product()
+}
+
+/// Scaled dot-product attention: forward and backward on the inner backend's (possibly fused)
+/// kernels. A tracked additive mask needs its own gradient, so that case differentiates through
+/// the composite's primitives instead.
+pub(crate) fn attention<B: Backend>(
+    q: AdTensor<B>,
+    k: AdTensor<B>,
+    v: AdTensor<B>,
+    mask: AttnMask<Autodiff<B>>,
+    scale: f64,
+) -> AdTensor<B> {
+    if grad_enabled()
+        && matches!(&mask, AttnMask::Additive(a) | AttnMask::Both(_, a) if a.node.is_some())
+    {
+        return composite::attention::<Autodiff<B>>(q, k, v, mask, scale);
+    }
+    let m: AttnMask<B> = match mask {
+        AttnMask::None => AttnMask::None,
+        AttnMask::KeyPadding(kp) => AttnMask::KeyPadding(kp),
+        AttnMask::Additive(a) => AttnMask::Additive(a.inner),
+        AttnMask::Both(kp, a) => AttnMask::Both(kp, a.inner),
+    };
+    let Some(parents) = track(&[&q, &k, &v]) else {
+        return AdTensor::untracked(B::float_attention(q.inner, k.inner, v.inner, m, scale));
+    };
+    let (qs, ks, vs, ms) = (q.inner.clone(), k.inner.clone(), v.inner.clone(), m.clone());
+    let y = B::float_attention(q.inner, k.inner, v.inner, m, scale);
+    tracked("attention", parents, y, move |g, needs| {
+        let (dq, dk, dv) = B::float_attention_backward(qs, ks, vs, ms, scale, g);
+        vec![
+            needs[0].then_some(dq),
+            needs[1].then_some(dk),
+            needs[2].then_some(dv),
+        ]
+    })
 }

@@ -21,6 +21,8 @@ pub const OTHER_RULES: &[&str] = &[
     "gather",
     "scatter_add",
     "index_select",
+    // Scaled dot-product attention with its own backward (`Backend::float_attention_backward`).
+    "attention",
     "sort",
     "topk",
     "tanh",

@@ -917,6 +917,67 @@ pub fn attention_check<B: Backend>(dev: &B::Device) {
         &c,
         attention(&q, &k, &v, Mask::KeyPadding(&kp2), None).primitive(),
     );
+    attention_backward_check::<B>(dev);
+}
+
+/// The backend's attention forward and backward against the composites, for every mask kind,
+/// at a size where a fused kernel splits the queries into several blocks (n_k = 1100) and with a
+/// fully padded batch entry.
+fn attention_backward_check<B: Backend>(dev: &B::Device) {
+    let (b, h, nq, nk, d, dv) = (2, 2, 70, 1100, 3, 2);
+    let p = |shape: &[usize], seed| ten::<B, 4>(&rounded::<B>(&rnd(shape, seed, -1.0, 1.0)), dev);
+    let (q, k, v) = (
+        p(&[b, h, nq, d], 170),
+        p(&[b, h, nk, d], 171),
+        p(&[b, h, nk, dv], 172),
+    );
+    let g = p(&[b, h, nq, dv], 173);
+    let kp: Vec<bool> = (0..b * nk).map(|i| i % 3 == 1 || i >= nk).collect();
+    let kp = BoolTensor::<B, 2>::from_vec(kp, [b, nk], dev);
+    let mut ah = rnd(&[1, h, nq, nk], 174, -1.0, 1.0);
+    for i in (0..ah.data.len()).step_by(7) {
+        ah.data[i] = f64::NEG_INFINITY;
+    }
+    let add = ten::<B, 4>(&rounded::<B>(&ah), dev);
+    let masks: [(&str, AttnMask<B>); 4] = [
+        ("none", AttnMask::None),
+        ("key padding", AttnMask::KeyPadding(kp.primitive().clone())),
+        ("additive", AttnMask::Additive(add.primitive().clone())),
+        (
+            "both",
+            AttnMask::Both(kp.primitive().clone(), add.primitive().clone()),
+        ),
+    ];
+    let (qp, kp_, vp, gp) = (
+        q.primitive().clone(),
+        k.primitive().clone(),
+        v.primitive().clone(),
+        g.primitive().clone(),
+    );
+    for (name, m) in masks {
+        let y = B::float_attention(qp.clone(), kp_.clone(), vp.clone(), m.clone(), 0.6);
+        let yc = composite::attention::<B>(qp.clone(), kp_.clone(), vp.clone(), m.clone(), 0.6);
+        close_prim::<B>(&format!("attention forward ({name})"), &y, &yc);
+        let got = B::float_attention_backward(
+            qp.clone(),
+            kp_.clone(),
+            vp.clone(),
+            m.clone(),
+            0.6,
+            gp.clone(),
+        );
+        let want = composite::attention_backward::<B>(
+            qp.clone(),
+            kp_.clone(),
+            vp.clone(),
+            m,
+            0.6,
+            gp.clone(),
+        );
+        close_prim::<B>(&format!("attention backward dq ({name})"), &got.0, &want.0);
+        close_prim::<B>(&format!("attention backward dk ({name})"), &got.1, &want.1);
+        close_prim::<B>(&format!("attention backward dv ({name})"), &got.2, &want.2);
+    }
 }
 
 pub fn masked_max_and_knn<B: Backend>(dev: &B::Device) {
