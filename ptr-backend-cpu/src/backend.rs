@@ -155,11 +155,25 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
     }
 
     fn float_unary(x: CpuTensor<E>, op: UnaryOp) -> CpuTensor<E> {
-        map_same(x, unary_fn::<E>(op))
+        // The common ops get their own closure so the loop inlines and vectorises; the rest go
+        // through a function pointer.
+        match op {
+            UnaryOp::Neg => map_same(x, |v: E| -v),
+            UnaryOp::Abs => map_same(x, |v: E| v.abs()),
+            UnaryOp::Sqrt => map_same(x, |v: E| v.sqrt()),
+            UnaryOp::Recip => map_same(x, |v: E| v.recip()),
+            _ => map_same(x, unary_fn::<E>(op)),
+        }
     }
     fn float_binary(a: CpuTensor<E>, b: CpuTensor<E>, op: BinaryOp) -> CpuTensor<E> {
         let s = bshape(op.name(), &a.shape, &b.shape);
-        zip_same(a, b, &s, binary_fn::<E>(op))
+        match op {
+            BinaryOp::Add => zip_same(a, b, &s, |x: E, y: E| x + y),
+            BinaryOp::Sub => zip_same(a, b, &s, |x: E, y: E| x - y),
+            BinaryOp::Mul => zip_same(a, b, &s, |x: E, y: E| x * y),
+            BinaryOp::Div => zip_same(a, b, &s, |x: E, y: E| x / y),
+            _ => zip_same(a, b, &s, binary_fn::<E>(op)),
+        }
     }
     fn float_scalar(x: CpuTensor<E>, s: E, op: ScalarOp) -> CpuTensor<E> {
         match op {
@@ -205,11 +219,7 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         let mut x = x;
         if mask.shape == s {
             if let Some(buf) = x.try_mut() {
-                buf.iter_mut().zip(mask.data()).for_each(|(v, &m)| {
-                    if m {
-                        *v = value
-                    }
-                });
+                crate::elementwise::mask_fill_in_place(buf, mask.data(), value);
                 return x;
             }
         }

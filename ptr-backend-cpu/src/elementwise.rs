@@ -1,7 +1,9 @@
 //! Elementwise kernels: maps (in place when the buffer is unshared) and broadcasting zips over one,
 //! two or three operands. Large outputs are split across rayon threads; small ones stay serial
-//! (below `PAR_MIN` elements the thread hand-off costs more than it saves).
+//! (below `PAR_MIN` elements the thread hand-off costs more than it saves). Each serial chunk runs
+//! through `simd::dispatch!`, so the loops are vectorised with AVX-512/AVX2 where available.
 
+use crate::simd;
 use crate::strided::{broadcast_strides, Plan};
 use crate::tensor::CpuTensor;
 use rayon::prelude::*;
@@ -19,14 +21,24 @@ pub fn map_same<T: Copy + Send + Sync + Default>(
     if let Some(buf) = x.try_mut() {
         if buf.len() >= PAR_MIN {
             buf.par_chunks_mut(CHUNK)
-                .for_each(|c| c.iter_mut().for_each(|v| *v = f(*v)));
+                .for_each(|c| simd::dispatch!(map_in_place(c, &f)));
         } else {
-            buf.iter_mut().for_each(|v| *v = f(*v));
+            simd::dispatch!(map_in_place(buf, &f));
         }
         return x;
     }
     let shape = x.shape.clone();
     CpuTensor::new(map(x.data(), f), shape)
+}
+
+#[inline(always)]
+fn map_in_place<T: Copy>(x: &mut [T], f: &impl Fn(T) -> T) {
+    x.iter_mut().for_each(|v| *v = f(*v));
+}
+
+#[inline(always)]
+fn map_into<T: Copy, O: Copy>(o: &mut [O], x: &[T], f: &impl Fn(T) -> O) {
+    o.iter_mut().zip(x).for_each(|(o, &i)| *o = f(i));
 }
 
 /// `f` over every element into a new buffer.
@@ -38,11 +50,9 @@ pub fn map<T: Copy + Send + Sync, O: Copy + Send + Sync + Default>(
     if x.len() >= PAR_MIN {
         out.par_chunks_mut(CHUNK)
             .zip(x.par_chunks(CHUNK))
-            .for_each(|(o, i)| {
-                o.iter_mut().zip(i).for_each(|(o, &i)| *o = f(i));
-            });
+            .for_each(|(o, i)| simd::dispatch!(map_into(o, i, &f)));
     } else {
-        out.iter_mut().zip(x).for_each(|(o, &i)| *o = f(i));
+        simd::dispatch!(map_into(&mut out, x, &f));
     }
     out
 }
@@ -57,17 +67,23 @@ fn fill<O: Copy + Send + Sync, const N: usize>(
     if n >= PAR_MIN {
         out.par_chunks_mut(CHUNK)
             .enumerate()
-            .for_each(|(c, chunk)| {
-                let start = c * CHUNK;
-                plan.segments(start, start + chunk.len(), |pos, offs, len, st| {
-                    seg(&mut chunk[pos - start..pos - start + len], offs, st)
-                });
-            });
+            .for_each(|(c, chunk)| simd::dispatch!(fill_chunk(chunk, c * CHUNK, plan, &seg)));
     } else {
-        plan.segments(0, n, |pos, offs, len, st| {
-            seg(&mut out[pos..pos + len], offs, st)
-        });
+        simd::dispatch!(fill_chunk(out, 0, plan, &seg));
     }
+}
+
+/// The segments of `out`, which holds the flat output range starting at `start`.
+#[inline(always)]
+fn fill_chunk<O, const N: usize>(
+    out: &mut [O],
+    start: usize,
+    plan: &Plan<N>,
+    seg: &impl Fn(&mut [O], [usize; N], [usize; N]),
+) {
+    plan.segments(start, start + out.len(), |pos, offs, len, st| {
+        seg(&mut out[pos - start..pos - start + len], offs, st)
+    });
 }
 
 #[inline(always)]
@@ -150,7 +166,20 @@ pub fn zip_same<T: Copy + Send + Sync + Default>(
             zip_into(buf, a.data(), |y, x| f(x, y));
             return b;
         }
-    } else if a.shape == out_shape && b.numel() == 1 {
+    }
+    if a.shape == out_shape {
+        if let Some(buf) = a.try_mut() {
+            zip_broadcast_into(buf, out_shape, &b, &f);
+            return a;
+        }
+    }
+    if b.shape == out_shape {
+        if let Some(buf) = b.try_mut() {
+            zip_broadcast_into(buf, out_shape, &a, |y, x| f(x, y));
+            return b;
+        }
+    }
+    if a.shape == out_shape && b.numel() == 1 {
         let bv = b.data()[0];
         return map_same(a, move |x| f(x, bv));
     } else if b.shape == out_shape && a.numel() == 1 {
@@ -160,16 +189,62 @@ pub fn zip_same<T: Copy + Send + Sync + Default>(
     zip(&a, &b, out_shape, f)
 }
 
+/// `dst[i] = f(dst[i], src'[i])` where `dst` has shape `shape` and `src` broadcasts to it (bias
+/// rows, residual adds into an unshared buffer).
+fn zip_broadcast_into<T: Copy + Send + Sync>(
+    dst: &mut [T],
+    shape: &[usize],
+    src: &CpuTensor<T>,
+    f: impl Fn(T, T) -> T + Sync + Send,
+) {
+    let plan = Plan::new(shape, [broadcast_strides(&src.shape, shape)], [0]);
+    let sd = src.data();
+    let seg = |o: &mut [T], offs: [usize; 1], st: [usize; 1]| {
+        if st[0] == 1 {
+            let s = &sd[offs[0]..offs[0] + o.len()];
+            o.iter_mut().zip(s).for_each(|(d, &s)| *d = f(*d, s));
+        } else if st[0] == 0 {
+            let s = sd[offs[0]];
+            o.iter_mut().for_each(|d| *d = f(*d, s));
+        } else {
+            for (i, d) in o.iter_mut().enumerate() {
+                *d = f(*d, sd[offs[0] + i * st[0]]);
+            }
+        }
+    };
+    fill(dst, &plan, seg);
+}
+
 /// `dst[i] = f(dst[i], src[i])`.
 fn zip_into<T: Copy + Send + Sync>(dst: &mut [T], src: &[T], f: impl Fn(T, T) -> T + Sync + Send) {
     if dst.len() >= PAR_MIN {
         dst.par_chunks_mut(CHUNK)
             .zip(src.par_chunks(CHUNK))
-            .for_each(|(d, s)| {
-                d.iter_mut().zip(s).for_each(|(d, &s)| *d = f(*d, s));
-            });
+            .for_each(|(d, s)| simd::dispatch!(zip_into_serial(d, s, &f)));
     } else {
-        dst.iter_mut().zip(src).for_each(|(d, &s)| *d = f(*d, s));
+        simd::dispatch!(zip_into_serial(dst, src, &f));
+    }
+}
+
+#[inline(always)]
+fn zip_into_serial<T: Copy>(dst: &mut [T], src: &[T], f: &impl Fn(T, T) -> T) {
+    dst.iter_mut().zip(src).for_each(|(d, &s)| *d = f(*d, s));
+}
+
+/// `x[i] = mask[i] ? value : x[i]` (same shapes).
+pub fn mask_fill_in_place<T: Copy + Send + Sync>(x: &mut [T], mask: &[bool], value: T) {
+    #[inline(always)]
+    fn serial<T: Copy>(x: &mut [T], mask: &[bool], value: T) {
+        x.iter_mut()
+            .zip(mask)
+            .for_each(|(v, &m)| *v = if m { value } else { *v });
+    }
+    if x.len() >= PAR_MIN {
+        x.par_chunks_mut(CHUNK)
+            .zip(mask.par_chunks(CHUNK))
+            .for_each(|(x, m)| simd::dispatch!(serial(x, m, value)));
+    } else {
+        simd::dispatch!(serial(x, mask, value));
     }
 }
 

@@ -2,6 +2,7 @@
 //! parallelism for large elementwise ops and reductions, fused softmax, layer norm and attention
 //! (DESIGN.md section 4).
 
+mod alloc;
 mod attention;
 mod backend;
 mod element;

@@ -52,7 +52,7 @@ impl<const N: usize> Plan<N> {
 
     /// Calls `f(out_offset, operand_offsets, len, operand_last_strides)` for each row segment of
     /// the flat output range `start..end`.
-    #[inline]
+    #[inline(always)]
     pub fn segments(
         &self,
         start: usize,

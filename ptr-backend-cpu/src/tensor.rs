@@ -23,6 +23,7 @@ impl<T: std::fmt::Debug> std::fmt::Debug for CpuTensor<T> {
 impl<T: Copy> CpuTensor<T> {
     #[track_caller]
     pub fn new(data: Vec<T>, shape: Vec<usize>) -> Self {
+        crate::alloc::tune_once();
         let n: usize = shape.iter().product();
         assert_eq!(
             data.len(),

@@ -268,6 +268,21 @@ impl<B: Backend> Backend for Autodiff<B> {
         let Some(parents) = track(&[&a, &b]) else {
             return AdTensor::untracked(B::float_binary(a.inner, b.inner, op));
         };
+        if matches!(op, BinaryOp::Add | BinaryOp::Sub) {
+            // The rule needs only the shapes; holding the inputs would keep their buffers alive
+            // and stop the backend from writing the result into one of them.
+            let (sa, sb) = (B::float_shape(&a.inner), B::float_shape(&b.inner));
+            let y = B::float_binary(a.inner, b.inner, op);
+            return tracked(op.name(), parents, y, move |g, needs| {
+                let gb = needs[1].then(|| {
+                    let g = g.clone();
+                    let g = if op == BinaryOp::Sub { neg::<B>(g) } else { g };
+                    sum_to_shape::<B>(g, &sb)
+                });
+                let ga = needs[0].then(|| sum_to_shape::<B>(g, &sa));
+                vec![ga, gb]
+            });
+        }
         let (ai, bi) = (a.inner.clone(), b.inner.clone());
         let y = B::float_binary(a.inner, b.inner, op);
         let ys = y.clone();
