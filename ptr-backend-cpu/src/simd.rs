@@ -17,11 +17,13 @@ pub enum Level {
 pub fn level() -> Level {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        use std::arch::is_x86_feature_detected as has;
+        let avx2 = has!("avx2") && has!("fma");
+        // Every feature the AVX-512 wrapper enables (some AVX-512 CPUs lack VL/DQ).
+        if avx2 && has!("avx512f") && has!("avx512vl") && has!("avx512dq") {
             return Level::Avx512;
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
+        if avx2 {
             return Level::Avx2;
         }
     }
