@@ -1,7 +1,9 @@
 //! CPU backend: contiguous row-major tensors in `Arc` buffers (copy-on-write), faer matmul, rayon
-//! parallelism for large elementwise ops and reductions, fused softmax and layer norm
+//! parallelism for large elementwise ops and reductions, fused softmax, layer norm and attention
 //! (DESIGN.md section 4).
 
+mod alloc;
+mod attention;
 mod backend;
 mod element;
 mod elementwise;
@@ -11,6 +13,7 @@ mod layout;
 mod local_attention;
 mod matmul;
 mod reduce;
+mod simd;
 mod sort;
 mod strided;
 mod tensor;

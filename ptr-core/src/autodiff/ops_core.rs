@@ -268,6 +268,21 @@ impl<B: Backend> Backend for Autodiff<B> {
         let Some(parents) = track(&[&a, &b]) else {
             return AdTensor::untracked(B::float_binary(a.inner, b.inner, op));
         };
+        if matches!(op, BinaryOp::Add | BinaryOp::Sub) {
+            // The rule needs only the shapes; holding the inputs would keep their buffers alive
+            // and stop the backend from writing the result into one of them.
+            let (sa, sb) = (B::float_shape(&a.inner), B::float_shape(&b.inner));
+            let y = B::float_binary(a.inner, b.inner, op);
+            return tracked(op.name(), parents, y, move |g, needs| {
+                let gb = needs[1].then(|| {
+                    let g = g.clone();
+                    let g = if op == BinaryOp::Sub { neg::<B>(g) } else { g };
+                    sum_to_shape::<B>(g, &sb)
+                });
+                let ga = needs[0].then(|| sum_to_shape::<B>(g, &sa));
+                vec![ga, gb]
+            });
+        }
         let (ai, bi) = (a.inner.clone(), b.inner.clone());
         let y = B::float_binary(a.inner, b.inner, op);
         let ys = y.clone();
@@ -653,19 +668,7 @@ impl<B: Backend> Backend for Autodiff<B> {
         mask: AttnMask<Self>,
         scale: f64,
     ) -> AdTensor<B> {
-        // Untracked: the inner backend's (possibly fused) attention; tracked: through the primitives.
-        if track(&[&q, &k, &v]).is_none()
-            && !matches!(&mask, AttnMask::Additive(a) | AttnMask::Both(_, a) if a.node.is_some() && grad_enabled())
-        {
-            let m = match mask {
-                AttnMask::None => AttnMask::None,
-                AttnMask::KeyPadding(kp) => AttnMask::KeyPadding(kp),
-                AttnMask::Additive(a) => AttnMask::Additive(a.inner),
-                AttnMask::Both(kp, a) => AttnMask::Both(kp, a.inner),
-            };
-            return AdTensor::untracked(B::float_attention(q.inner, k.inner, v.inner, m, scale));
-        }
-        composite::attention::<Self>(q, k, v, mask, scale)
+        ops_fused::attention(q, k, v, mask, scale)
     }
 
     // ------------------------------------------------------------ int: pass-through
