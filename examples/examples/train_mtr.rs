@@ -32,12 +32,12 @@ use ptr_models::features::{CommandConfig, MtrFeatureConfig};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::metrics::{BreakdownMetrics, MotionMetricsReport};
-use ptr_models::models::mtr::{to_world, IntentionTable, Mtr, MtrConfig};
+use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig};
 use ptr_models::scenario::synth::{write_dataset, SynthConfig};
 use ptr_models::scenario::{DatasetReader, Scenario};
-use ptr_models::train::mtr::headline_metrics;
+use ptr_models::train::mtr::{headline_metrics, predicted_modes};
 use ptr_models::train::{evaluate_mtr, predict_mtr, MtrSource, Trainer, TrainerConfig};
-use ptr_models::viz::{build_scene, PredictedModes, SceneOptions};
+use ptr_models::viz::{build_scene, SceneOptions};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
@@ -230,43 +230,9 @@ fn draw(
     let Some((batch, preds)) = batches.into_iter().next() else {
         return Err("the picture's scene could not be featurised".into());
     };
-    let sd = batch.center_objects_world.shape[1];
     let mut opts = SceneOptions::default();
-    for (i, p) in preds.iter().enumerate() {
-        let st = &batch.center_objects_world.data[i * sd..(i + 1) * sd];
-        let track = scene
-            .tracks
-            .iter()
-            .position(|t| t.id == batch.center_objects_id[i])
-            .unwrap_or(0);
-        opts.predictions.push(PredictedModes {
-            track_index: track,
-            trajectories: p
-                .modes
-                .iter()
-                .map(|(_, tr)| {
-                    tr.iter()
-                        .map(|&q| {
-                            let w = to_world(q, st[0], st[1], st[6]);
-                            (w[0] as f64, w[1] as f64)
-                        })
-                        .collect()
-                })
-                .collect(),
-            // Opacity by score relative to the best mode (softmax scores over 64 queries are small).
-            scores: {
-                let top = p
-                    .modes
-                    .iter()
-                    .map(|m| m.0)
-                    .fold(f32::MIN_POSITIVE, f32::max);
-                p.modes.iter().map(|m| m.0 / top).collect()
-            },
-        });
-        if i == 0 {
-            opts.focus_track = Some(track);
-        }
-    }
+    opts.predictions = predicted_modes(&batch, &preds, scene);
+    opts.focus_track = opts.predictions.first().map(|p| p.track_index);
     ptr_models::viz::save(&build_scene(scene, &opts), path)?;
     Ok(())
 }

@@ -12,9 +12,8 @@ use ptr_models::features::lane_graph::LaneGraph;
 use ptr_models::features::reachable_lanes::{reachable_lanes, ReachableLaneConfig};
 use ptr_models::features::{MtrFeatureConfig, SampleConfig};
 use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
-use ptr_models::models::mtr::to_world;
 use ptr_models::scenario::ScenarioReader;
-use ptr_models::train::mtr::predict_mtr;
+use ptr_models::train::mtr::{predict_mtr, predicted_modes};
 use ptr_models::viz::{build_scene, save, PredictedModes, SceneOptions};
 
 #[derive(clap::Args, Debug)]
@@ -68,40 +67,7 @@ fn predictions(
         .into_iter()
         .next()
         .ok_or("the scenario could not be featurised")?;
-    let sd = batch.center_objects_world.shape[1];
-    let mut out = Vec::new();
-    for (i, p) in preds.iter().enumerate() {
-        let st = &batch.center_objects_world.data[i * sd..(i + 1) * sd];
-        let Some(track) = scenario
-            .tracks
-            .iter()
-            .position(|t| t.id == batch.center_objects_id[i])
-        else {
-            continue;
-        };
-        let top = p
-            .modes
-            .iter()
-            .map(|m| m.0)
-            .fold(f32::MIN_POSITIVE, f32::max);
-        out.push(PredictedModes {
-            track_index: track,
-            trajectories: p
-                .modes
-                .iter()
-                .map(|(_, tr)| {
-                    tr.iter()
-                        .map(|&q| {
-                            let w = to_world(q, st[0], st[1], st[6]);
-                            (w[0] as f64, w[1] as f64)
-                        })
-                        .collect()
-                })
-                .collect(),
-            scores: p.modes.iter().map(|m| m.0 / top).collect(),
-        });
-    }
-    Ok(out)
+    Ok(predicted_modes(&batch, &preds, scenario))
 }
 
 pub fn run(a: Args) -> Result<(), Box<dyn Error>> {

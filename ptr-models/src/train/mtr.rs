@@ -21,7 +21,9 @@ use crate::metrics::submission::{
 };
 use crate::metrics::MotionMetricsReport;
 use crate::models::mtr::inference::final_predictions;
-use crate::models::mtr::{to_submission, FinalPrediction, Mtr, MtrHooks, MtrInput, MtrTargets};
+use crate::models::mtr::{
+    to_submission, to_world, FinalPrediction, Mtr, MtrHooks, MtrInput, MtrTargets,
+};
 use crate::scenario::Scenario;
 
 impl<B: AutodiffBackend, H: MtrHooks<B>> TrainModel<B> for Mtr<B, H> {
@@ -141,6 +143,50 @@ impl BatchSource<MtrBatch> for MtrSource {
             move |i| make_batch(&sc, &sa, &rest[i], seed, epoch, start + i),
         ))
     }
+}
+
+/// The pictures' form of one batch's predictions on `scenario` (viz): per center agent found among
+/// the scenario's tracks, its modes in the world frame with opacity by score relative to the best
+/// mode (softmax scores over 64 queries are small). Agents not found are left out.
+pub fn predicted_modes(
+    batch: &MtrBatch,
+    preds: &[FinalPrediction],
+    scenario: &Scenario,
+) -> Vec<crate::viz::PredictedModes> {
+    let sd = batch.center_objects_world.shape[1];
+    let mut out = Vec::new();
+    for (i, p) in preds.iter().enumerate() {
+        let st = &batch.center_objects_world.data[i * sd..(i + 1) * sd];
+        let Some(track) = scenario
+            .tracks
+            .iter()
+            .position(|t| t.id == batch.center_objects_id[i])
+        else {
+            continue;
+        };
+        let top = p
+            .modes
+            .iter()
+            .map(|m| m.0)
+            .fold(f32::MIN_POSITIVE, f32::max);
+        out.push(crate::viz::PredictedModes {
+            track_index: track,
+            trajectories: p
+                .modes
+                .iter()
+                .map(|(_, tr)| {
+                    tr.iter()
+                        .map(|&q| {
+                            let w = to_world(q, st[0], st[1], st[6]);
+                            (w[0] as f64, w[1] as f64)
+                        })
+                        .collect()
+                })
+                .collect(),
+            scores: p.modes.iter().map(|m| m.0 / top).collect(),
+        });
+    }
+    out
 }
 
 /// The model's predictions for `scenarios` (eval mode, no autodiff graph): per featurised batch the
