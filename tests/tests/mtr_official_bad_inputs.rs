@@ -17,8 +17,8 @@ fn missing_or_misshaped_input_tensors_are_errors_naming_them() {
     let mut missing = f.clone();
     missing.tensors.remove("input.obj_trajs_mask");
     let e = batch_from_official_tensors(&missing, path)
-        .err()
-        .expect("a missing tensor must be an error")
+        .map(|_| ())
+        .expect_err("a missing tensor must be an error")
         .to_string();
     assert!(
         e.contains("bad_inputs.safetensors") && e.contains("input.obj_trajs_mask"),
@@ -31,8 +31,8 @@ fn missing_or_misshaped_input_tensors_are_errors_naming_them() {
         HostTensor::f32(vec![3, 55, 2], vec![0.0; 3 * 55 * 2]),
     );
     let e = batch_from_official_tensors(&misshaped, path)
-        .err()
-        .expect("a mis-shaped tensor must be an error")
+        .map(|_| ())
+        .expect_err("a mis-shaped tensor must be an error")
         .to_string();
     assert!(
         e.contains("bad_inputs.safetensors") && e.contains("input.obj_trajs_last_pos"),
