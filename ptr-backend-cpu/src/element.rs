@@ -2,6 +2,7 @@
 //! that cannot be written generically: GEMM through faer (whole-matrix, split across the rayon
 //! pool, and a sequential strided form for fused kernels), a fast `exp` and the error function.
 
+use crate::sgemm;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use ptr_core::element::FloatElement;
@@ -63,9 +64,11 @@ fn gemm_parts(m: usize, n: usize, k: usize, threads: usize) -> usize {
     }
 }
 
-macro_rules! gemm_impl {
-    ($t:ty) => {
-        fn gemm(
+/// faer's GEMM for one element type as free functions `$gemm` / `$seq` (same contracts as
+/// `CpuFloat::gemm` / `gemm_seq`).
+macro_rules! faer_gemm_fns {
+    ($t:ty, $gemm:ident, $seq:ident) => {
+        fn $gemm(
             dst: &mut [$t],
             a: &[$t],
             b: &[$t],
@@ -102,7 +105,7 @@ macro_rules! gemm_impl {
             split_gemm(c, a, b, parts);
         }
 
-        fn gemm_seq(
+        fn $seq(
             dst: &mut [$t],
             ldc: usize,
             a: &[$t],
@@ -214,8 +217,112 @@ fn zeroupper_checked() {
     unsafe { zeroupper() }
 }
 
+faer_gemm_fns!(f32, faer_gemm_f32, faer_gemm_seq_f32);
+faer_gemm_fns!(f64, faer_gemm_f64, faer_gemm_seq_f64);
+
+/// The `CpuFloat` GEMM methods forwarding to the free functions `$gemm` / `$seq`.
+macro_rules! gemm_methods {
+    ($t:ty, $gemm:ident, $seq:ident) => {
+        fn gemm(
+            dst: &mut [$t],
+            a: &[$t],
+            b: &[$t],
+            m: usize,
+            n: usize,
+            k: usize,
+            ta: bool,
+            tb: bool,
+            par: bool,
+        ) {
+            $gemm(dst, a, b, m, n, k, ta, tb, par)
+        }
+        fn gemm_seq(
+            dst: &mut [$t],
+            ldc: usize,
+            a: &[$t],
+            lda: usize,
+            ta: bool,
+            b: &[$t],
+            ldb: usize,
+            tb: bool,
+            m: usize,
+            n: usize,
+            k: usize,
+            alpha: $t,
+            acc: bool,
+        ) {
+            $seq(dst, ldc, a, lda, ta, b, ldb, tb, m, n, k, alpha, acc)
+        }
+    };
+}
+
+/// f32 GEMM: the crate's AVX-512 kernel where the CPU has it, else faer.
+fn gemm_f32(
+    dst: &mut [f32],
+    a: &[f32],
+    b: &[f32],
+    m: usize,
+    n: usize,
+    k: usize,
+    ta: bool,
+    tb: bool,
+    par: bool,
+) {
+    if !sgemm::available() {
+        return faer_gemm_f32(dst, a, b, m, n, k, ta, tb, par);
+    }
+    let parts = if par {
+        gemm_parts(m, n, k, rayon::current_num_threads())
+    } else {
+        1
+    };
+    let a = sgemm::Operand {
+        data: a,
+        ld: if ta { m } else { k },
+        t: ta,
+    };
+    let b = sgemm::Operand {
+        data: b,
+        ld: if tb { k } else { n },
+        t: tb,
+    };
+    sgemm::sgemm(m, n, k, 1.0, a, b, dst, n, false, parts);
+}
+
+/// Sequential strided f32 GEMM: the AVX-512 kernel where present, else faer.
+fn gemm_seq_f32(
+    dst: &mut [f32],
+    ldc: usize,
+    a: &[f32],
+    lda: usize,
+    ta: bool,
+    b: &[f32],
+    ldb: usize,
+    tb: bool,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f32,
+    acc: bool,
+) {
+    if !sgemm::available() {
+        return faer_gemm_seq_f32(dst, ldc, a, lda, ta, b, ldb, tb, m, n, k, alpha, acc);
+    }
+    let a = sgemm::Operand {
+        data: a,
+        ld: lda,
+        t: ta,
+    };
+    let b = sgemm::Operand {
+        data: b,
+        ld: ldb,
+        t: tb,
+    };
+    sgemm::sgemm(m, n, k, alpha, a, b, dst, ldc, acc, 1);
+}
+
 impl CpuFloat for f32 {
-    gemm_impl!(f32);
+    gemm_methods!(f32, gemm_f32, gemm_seq_f32);
     #[inline(always)]
     fn exp_fast(self) -> f32 {
         exp_f32(self)
@@ -227,7 +334,7 @@ impl CpuFloat for f32 {
 }
 
 impl CpuFloat for f64 {
-    gemm_impl!(f64);
+    gemm_methods!(f64, faer_gemm_f64, faer_gemm_seq_f64);
     #[inline(always)]
     fn exp_fast(self) -> f64 {
         self.exp()

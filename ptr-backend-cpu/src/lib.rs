@@ -13,6 +13,7 @@ mod layout;
 mod local_attention;
 mod matmul;
 mod reduce;
+mod sgemm;
 mod simd;
 mod sort;
 mod strided;

@@ -1,0 +1,89 @@
+//! Packing of the GEMM operands into the micro-kernel's layouts (Goto and van de Geijn): a block
+//! of `B` into `NR`-column panels stored step-major, a strip of `A` into one `MR`-row panel
+//! stored step-major, both zero-padded to full panels so the kernel never branches on edges.
+//! Operands are read through (row stride, column stride) pairs, so transposed inputs need no copy.
+
+use super::kernel::{MR, NR};
+
+/// A strided read-only matrix: element `(i, j)` at `ptr + i * rs + j * cs`.
+#[derive(Clone, Copy)]
+pub struct View {
+    pub ptr: *const f32,
+    pub rs: usize,
+    pub cs: usize,
+}
+
+impl View {
+    /// # Safety
+    /// `(i, j)` is inside the matrix the view was made for.
+    #[inline(always)]
+    unsafe fn at(self, i: usize, j: usize) -> f32 {
+        // SAFETY: the caller's contract.
+        unsafe { *self.ptr.add(i * self.rs + j * self.cs) }
+    }
+}
+
+/// Packs `B[p0 .. p0 + kc, j0 .. j0 + nc]` into `ceil(nc / NR)` panels of `kc x NR`.
+///
+/// # Safety
+/// The block lies inside `b`; `dst` holds `ceil(nc / NR) * kc * NR` floats.
+pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, nc: usize) {
+    for (panel, out) in dst
+        .chunks_exact_mut(kc * NR)
+        .take(nc.div_ceil(NR))
+        .enumerate()
+    {
+        let jp = j0 + panel * NR;
+        let w = NR.min(j0 + nc - jp);
+        if b.cs == 1 {
+            for (p, row) in out.chunks_exact_mut(NR).enumerate() {
+                // SAFETY: `w` contiguous columns of row `p0 + p` are inside the block.
+                let src = unsafe { std::slice::from_raw_parts(b.ptr.add((p0 + p) * b.rs + jp), w) };
+                row[..w].copy_from_slice(src);
+                row[w..].fill(0.0);
+            }
+        } else {
+            if w < NR {
+                out.fill(0.0);
+            }
+            for jj in 0..w {
+                for p in 0..kc {
+                    // SAFETY: inside the block.
+                    out[p * NR + jj] = unsafe { b.at(p0 + p, jp + jj) };
+                }
+            }
+        }
+    }
+}
+
+/// Packs `A[i0 .. i0 + mr, p0 .. p0 + kc]` into one `kc x MR` panel (rows past `mr` zero).
+///
+/// # Safety
+/// The strip lies inside `a`; `dst` holds `kc * MR` floats.
+pub unsafe fn pack_a(dst: &mut [f32], a: View, i0: usize, p0: usize, mr: usize, kc: usize) {
+    let dst = &mut dst[..kc * MR];
+    if a.rs == 1 {
+        for (p, step) in dst.chunks_exact_mut(MR).enumerate() {
+            // SAFETY: `mr` contiguous rows of column `p0 + p` are inside the strip.
+            let src = unsafe { std::slice::from_raw_parts(a.ptr.add((p0 + p) * a.cs + i0), mr) };
+            if mr == MR {
+                // A fixed-size copy compiles to a few vector moves instead of a `memcpy` call.
+                let step: &mut [f32; MR] = step.try_into().expect("MR floats per step");
+                *step = src.try_into().expect("MR floats per step");
+            } else {
+                step[..mr].copy_from_slice(src);
+                step[mr..].fill(0.0);
+            }
+        }
+    } else {
+        if mr < MR {
+            dst.fill(0.0);
+        }
+        for r in 0..mr {
+            for p in 0..kc {
+                // SAFETY: inside the strip.
+                dst[p * MR + r] = unsafe { a.at(i0 + r, p0 + p) };
+            }
+        }
+    }
+}
