@@ -6,13 +6,15 @@ use crate::sgemm;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 use ptr_core::element::FloatElement;
+use std::mem::MaybeUninit;
 
 /// A float element the CPU backend supports.
 pub trait CpuFloat: FloatElement + std::ops::AddAssign {
     /// `dst[m, n] = op(a) @ op(b)`, all row-major; `a` is stored `[m, k]` (or `[k, m]` when
-    /// `ta`), `b` `[k, n]` (or `[n, k]` when `tb`). `par` lets faer use the rayon pool.
+    /// `ta`), `b` `[k, n]` (or `[n, k]` when `tb`). Every element of `dst` is written (it may
+    /// start uninitialised). `par` splits the product over the rayon pool.
     fn gemm(
-        dst: &mut [Self],
+        dst: &mut [MaybeUninit<Self>],
         a: &[Self],
         b: &[Self],
         m: usize,
@@ -69,7 +71,7 @@ fn gemm_parts(m: usize, n: usize, k: usize, threads: usize) -> usize {
 macro_rules! faer_gemm_fns {
     ($t:ty, $gemm:ident, $seq:ident) => {
         fn $gemm(
-            dst: &mut [$t],
+            dst: &mut [MaybeUninit<$t>],
             a: &[$t],
             b: &[$t],
             m: usize,
@@ -79,11 +81,14 @@ macro_rules! faer_gemm_fns {
             tb: bool,
             par: bool,
         ) {
-            if m == 0 || n == 0 {
-                return;
-            }
-            if k == 0 {
-                dst.iter_mut().for_each(|v| *v = 0.0);
+            // faer reads the destination: initialise it first.
+            dst.iter_mut().for_each(|v| {
+                v.write(0.0);
+            });
+            // SAFETY: every element was just initialised.
+            let dst: &mut [$t] =
+                unsafe { std::slice::from_raw_parts_mut(dst.as_mut_ptr().cast(), dst.len()) };
+            if m == 0 || n == 0 || k == 0 {
                 return;
             }
             let a: MatRef<'_, $t> = if ta {
@@ -224,7 +229,7 @@ faer_gemm_fns!(f64, faer_gemm_f64, faer_gemm_seq_f64);
 macro_rules! gemm_methods {
     ($t:ty, $gemm:ident, $seq:ident) => {
         fn gemm(
-            dst: &mut [$t],
+            dst: &mut [MaybeUninit<$t>],
             a: &[$t],
             b: &[$t],
             m: usize,
@@ -258,7 +263,7 @@ macro_rules! gemm_methods {
 
 /// f32 GEMM: the crate's AVX-512 kernel where the CPU has it, else faer.
 fn gemm_f32(
-    dst: &mut [f32],
+    dst: &mut [MaybeUninit<f32>],
     a: &[f32],
     b: &[f32],
     m: usize,
@@ -286,7 +291,7 @@ fn gemm_f32(
         ld: if tb { k } else { n },
         t: tb,
     };
-    sgemm::sgemm(m, n, k, 1.0, a, b, dst, n, false, parts);
+    sgemm::sgemm_write(m, n, k, a, b, dst, parts);
 }
 
 /// Sequential strided f32 GEMM: the AVX-512 kernel where present, else faer.

@@ -6,6 +6,7 @@ use crate::element::CpuFloat;
 use crate::strided::broadcast_strides;
 use crate::tensor::CpuTensor;
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// Below this many multiply-adds per GEMM, parallelise over the batch instead of inside the GEMM.
 const SMALL_GEMM: usize = 1 << 18;
@@ -32,16 +33,18 @@ pub fn matmul<E: CpuFloat>(a: &CpuTensor<E>, b: &CpuTensor<E>, ta: bool, tb: boo
     let mut out_shape = batch_shape.clone();
     out_shape.push(m);
     out_shape.push(n);
-    let mut out = vec![E::zero(); nb * m * n];
+    // Uninitialised: every GEMM below writes its whole block.
+    let mut out: Vec<MaybeUninit<E>> = Vec::with_capacity(nb * m * n);
+    out.resize_with(nb * m * n, MaybeUninit::uninit);
     if nb == 0 || m == 0 || n == 0 {
-        return CpuTensor::new(out, out_shape);
+        return CpuTensor::new(Vec::new(), out_shape);
     }
     let b_batch: usize = bb.iter().product();
     let a_batch: usize = ab.iter().product();
     if b_batch == 1 && !ta && a_batch == nb {
         // [nb * m, k] @ [k, n]: one GEMM.
         E::gemm(&mut out, a.data(), b.data(), nb * m, n, k, false, tb, true);
-        return CpuTensor::new(out, out_shape);
+        return CpuTensor::new(assume_init(out), out_shape);
     }
     let sa = broadcast_strides(ab, &batch_shape);
     let sb = broadcast_strides(bb, &batch_shape);
@@ -91,5 +94,13 @@ pub fn matmul<E: CpuFloat>(a: &CpuTensor<E>, b: &CpuTensor<E>, ta: bool, tb: boo
             );
         }
     }
-    CpuTensor::new(out, out_shape)
+    CpuTensor::new(assume_init(out), out_shape)
+}
+
+/// The output vector once every element has been written.
+fn assume_init<E>(v: Vec<MaybeUninit<E>>) -> Vec<E> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: same allocation, length and capacity; `MaybeUninit<E>` has `E`'s layout, and the
+    // caller wrote every element (the GEMMs write their whole output).
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<E>(), v.len(), v.capacity()) }
 }

@@ -15,6 +15,7 @@ mod parallel;
 use kernel::{MR, NR};
 use pack::View;
 use std::cell::RefCell;
+use std::mem::MaybeUninit;
 
 /// Steps of the rank-`kc` update per packed block: `KC x NR` floats of one `B` panel (32 KiB).
 const KC: usize = 256;
@@ -97,6 +98,70 @@ pub fn sgemm(
     accumulate: bool,
     parts: usize,
 ) {
+    // SAFETY: `c` is initialised, so reading it when accumulating is sound.
+    unsafe {
+        sgemm_ptr(
+            m,
+            n,
+            k,
+            alpha,
+            a,
+            b,
+            c.as_mut_ptr(),
+            c.len(),
+            ldc,
+            accumulate,
+            parts,
+        )
+    }
+}
+
+/// `C = op(A) @ op(B)` into uninitialised memory (`C` row-major `m x n`, contiguous): every
+/// element is written and none read, which saves zeroing a fresh output.
+#[track_caller]
+pub fn sgemm_write(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: Operand<'_>,
+    b: Operand<'_>,
+    c: &mut [MaybeUninit<f32>],
+    parts: usize,
+) {
+    // SAFETY: with `accumulate = false` the GEMM only writes `C`.
+    unsafe {
+        sgemm_ptr(
+            m,
+            n,
+            k,
+            1.0,
+            a,
+            b,
+            c.as_mut_ptr().cast(),
+            c.len(),
+            n,
+            false,
+            parts,
+        )
+    }
+}
+
+/// # Safety
+/// `c` points at `c_len` writable floats, initialised when `accumulate`.
+#[track_caller]
+unsafe fn sgemm_ptr(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f32,
+    a: Operand<'_>,
+    b: Operand<'_>,
+    c: *mut f32,
+    c_len: usize,
+    ldc: usize,
+    accumulate: bool,
+    parts: usize,
+) {
     assert!(available(), "sgemm: this CPU has no AVX-512");
     if m == 0 || n == 0 {
         return;
@@ -104,14 +169,14 @@ pub fn sgemm(
     a.check(m, k, "A");
     b.check(k, n, "B");
     assert!(
-        n <= ldc && (m - 1) * ldc + n <= c.len(),
-        "sgemm: C of {m}x{n} does not fit {} floats with ldc {ldc}",
-        c.len()
+        n <= ldc && (m - 1) * ldc + n <= c_len,
+        "sgemm: C of {m}x{n} does not fit {c_len} floats with ldc {ldc}"
     );
     if k == 0 {
         if !accumulate {
-            for row in c.chunks_mut(ldc).take(m) {
-                row[..n].fill(0.0);
+            for i in 0..m {
+                // SAFETY: row `i` of `C` is inside the checked extent.
+                unsafe { std::ptr::write_bytes(c.add(i * ldc), 0, n) };
             }
         }
         return;
@@ -121,7 +186,7 @@ pub fn sgemm(
         n,
         a: a.view(),
         b: b.view(),
-        c: c.as_mut_ptr(),
+        c,
         ldc,
     };
     parallel::split(whole, parts, &|blk| {

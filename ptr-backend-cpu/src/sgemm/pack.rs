@@ -39,8 +39,14 @@ pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, 
             for (p, row) in out.chunks_exact_mut(NR).enumerate() {
                 // SAFETY: `w` contiguous columns of row `p0 + p` are inside the block.
                 let src = unsafe { std::slice::from_raw_parts(b.ptr.add((p0 + p) * b.rs + jp), w) };
-                row[..w].copy_from_slice(src);
-                row[w..].fill(0.0);
+                if w == NR {
+                    // Fixed-size: vector moves instead of a `memcpy` call per step.
+                    let row: &mut [f32; NR] = row.try_into().expect("NR floats per step");
+                    *row = src.try_into().expect("NR floats per step");
+                } else {
+                    row[..w].copy_from_slice(src);
+                    row[w..].fill(0.0);
+                }
             }
         } else {
             if w < NR {
