@@ -39,3 +39,25 @@ fn tune() {
 
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn tune() {}
+
+/// `vec![value; n]`, filled by the rayon pool when large. A fresh output buffer is filled before
+/// the (parallel) kernel that overwrites it; filling it on the calling thread alone was the
+/// largest serial part of the encoder layer's step (the bench's profile: ~5% of all samples, all
+/// on the main thread while the workers waited).
+pub fn filled<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
+    use rayon::prelude::*;
+    if n < crate::elementwise::PAR_MIN {
+        return vec![value; n];
+    }
+    let mut out = Vec::with_capacity(n);
+    out.spare_capacity_mut()[..n]
+        .par_chunks_mut(crate::elementwise::CHUNK)
+        .for_each(|c| {
+            for x in c {
+                x.write(value);
+            }
+        });
+    // SAFETY: the first `n` elements were just written.
+    unsafe { out.set_len(n) };
+    out
+}

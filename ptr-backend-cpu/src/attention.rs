@@ -54,7 +54,7 @@ impl<E: CpuFloat> Attn<'_, E> {
     pub fn forward(&self) -> Vec<E> {
         let (nq, nk, dv) = (self.nq, self.nk, self.dv);
         let bh_n = self.b * self.h;
-        let mut out = vec![E::zero(); bh_n * nq * dv];
+        let mut out = crate::alloc::filled(bh_n * nq * dv, E::zero());
         if out.is_empty() {
             return out;
         }
@@ -105,9 +105,9 @@ impl<E: CpuFloat> Attn<'_, E> {
     pub fn backward(&self, g: &[E]) -> (Vec<E>, Vec<E>, Vec<E>) {
         let (nq, nk, d, dv) = (self.nq, self.nk, self.d, self.dv);
         let bh_n = self.b * self.h;
-        let mut dq = vec![E::zero(); bh_n * nq * d];
-        let mut dk = vec![E::zero(); bh_n * nk * d];
-        let mut dvv = vec![E::zero(); bh_n * nk * dv];
+        let mut dq = crate::alloc::filled(bh_n * nq * d, E::zero());
+        let mut dk = crate::alloc::filled(bh_n * nk * d, E::zero());
+        let mut dvv = crate::alloc::filled(bh_n * nk * dv, E::zero());
         if bh_n == 0 || nq == 0 || nk == 0 {
             return (dq, dk, dvv);
         }

@@ -152,7 +152,10 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         CpuDevice
     }
     fn float_full(shape: &[usize], value: E, _: &CpuDevice) -> CpuTensor<E> {
-        CpuTensor::new(vec![value; shape.iter().product()], shape.to_vec())
+        CpuTensor::new(
+            crate::alloc::filled(shape.iter().product(), value),
+            shape.to_vec(),
+        )
     }
 
     fn float_unary(x: CpuTensor<E>, op: UnaryOp) -> CpuTensor<E> {

@@ -46,7 +46,7 @@ pub fn map<T: Copy + Send + Sync, O: Copy + Send + Sync + Default>(
     x: &[T],
     f: impl Fn(T) -> O + Sync + Send,
 ) -> Vec<O> {
-    let mut out = vec![O::default(); x.len()];
+    let mut out = crate::alloc::filled(x.len(), O::default());
     if x.len() >= PAR_MIN {
         out.par_chunks_mut(CHUNK)
             .zip(x.par_chunks(CHUNK))
@@ -133,7 +133,7 @@ pub fn zip<A: Copy + Send + Sync, B: Copy + Send + Sync, O: Copy + Send + Sync +
     f: impl Fn(A, B) -> O + Sync + Send,
 ) -> CpuTensor<O> {
     let n: usize = out_shape.iter().product();
-    let mut out = vec![O::default(); n];
+    let mut out = crate::alloc::filled(n, O::default());
     let plan = Plan::new(
         out_shape,
         [
@@ -256,7 +256,7 @@ pub fn where3<T: Copy + Send + Sync + Default>(
     out_shape: &[usize],
 ) -> CpuTensor<T> {
     let n: usize = out_shape.iter().product();
-    let mut out = vec![T::default(); n];
+    let mut out = crate::alloc::filled(n, T::default());
     let plan = Plan::new(
         out_shape,
         [
@@ -287,7 +287,7 @@ pub fn gather_strided<T: Copy + Send + Sync + Default>(
     base: usize,
 ) -> Vec<T> {
     let n: usize = shape.iter().product();
-    let mut out = vec![T::default(); n];
+    let mut out = crate::alloc::filled(n, T::default());
     let plan = Plan::new(shape, [strides], [base]);
     fill(&mut out, &plan, |o, offs, st| {
         if st[0] == 1 {

@@ -37,7 +37,7 @@ fn lanes<E: CpuFloat>(
         return;
     }
     let mut bufs: Vec<Vec<E>> = inputs.iter().map(|_| vec![E::zero(); size]).collect();
-    let mut ob = vec![E::zero(); size];
+    let mut ob = crate::alloc::filled(size, E::zero());
     for o in 0..outer {
         for j in 0..inner {
             for (b, x) in bufs.iter_mut().zip(inputs) {
@@ -66,7 +66,7 @@ fn softmax_row<E: CpuFloat>(x: &[E], y: &mut [E]) {
 }
 
 pub fn softmax<E: CpuFloat>(x: &CpuTensor<E>, dim: usize) -> CpuTensor<E> {
-    let mut out = vec![E::zero(); x.numel()];
+    let mut out = crate::alloc::filled(x.numel(), E::zero());
     lanes(&x.shape, dim, &[x.data()], &mut out, |i, o| {
         softmax_row(i[0], o)
     });
@@ -74,7 +74,7 @@ pub fn softmax<E: CpuFloat>(x: &CpuTensor<E>, dim: usize) -> CpuTensor<E> {
 }
 
 pub fn log_softmax<E: CpuFloat>(x: &CpuTensor<E>, dim: usize) -> CpuTensor<E> {
-    let mut out = vec![E::zero(); x.numel()];
+    let mut out = crate::alloc::filled(x.numel(), E::zero());
     lanes(&x.shape, dim, &[x.data()], &mut out, |i, o| {
         let x = i[0];
         let m = x.iter().copied().fold(E::neg_infinity(), E::max);
@@ -88,7 +88,7 @@ pub fn log_softmax<E: CpuFloat>(x: &CpuTensor<E>, dim: usize) -> CpuTensor<E> {
 /// Softmax over entries where `mask` (as 0/1 floats, full shape) is 0; excluded entries and fully
 /// excluded lanes give 0.
 pub fn masked_softmax<E: CpuFloat>(x: &CpuTensor<E>, mask: &[E], dim: usize) -> CpuTensor<E> {
-    let mut out = vec![E::zero(); x.numel()];
+    let mut out = crate::alloc::filled(x.numel(), E::zero());
     lanes(&x.shape, dim, &[x.data(), mask], &mut out, |i, o| {
         let (x, m) = (i[0], i[1]);
         let mut mx = E::neg_infinity();
@@ -126,7 +126,7 @@ pub fn softmax_backward<E: CpuFloat>(
     g: &CpuTensor<E>,
     dim: usize,
 ) -> CpuTensor<E> {
-    let mut out = vec![E::zero(); y.numel()];
+    let mut out = crate::alloc::filled(y.numel(), E::zero());
     lanes(&y.shape, dim, &[y.data(), g.data()], &mut out, |i, o| {
         let (y, g) = (i[0], i[1]);
         let s: E = y.iter().zip(g).map(|(&a, &b)| a * b).sum();
@@ -153,7 +153,7 @@ pub fn layer_norm<E: CpuFloat>(
     eps: f64,
 ) -> CpuTensor<E> {
     let d = *x.shape.last().expect("layer_norm: rank >= 1");
-    let mut out = vec![E::zero(); x.numel()];
+    let mut out = crate::alloc::filled(x.numel(), E::zero());
     if d == 0 {
         return CpuTensor::new(out, x.shape.clone());
     }
@@ -189,7 +189,7 @@ pub fn layer_norm_backward<E: CpuFloat>(
     eps: f64,
 ) -> (CpuTensor<E>, Option<Vec<E>>, Option<Vec<E>>) {
     let d = *x.shape.last().expect("layer_norm: rank >= 1");
-    let mut dx = vec![E::zero(); x.numel()];
+    let mut dx = crate::alloc::filled(x.numel(), E::zero());
     if d == 0 {
         let z = gamma.map(|_| Vec::new());
         return (CpuTensor::new(dx, x.shape.clone()), z.clone(), z);

@@ -31,7 +31,7 @@ pub fn gather<T: Copy + Default + Send + Sync>(
     idx: &CpuTensor<i64>,
 ) -> CpuTensor<T> {
     let n = idx.numel();
-    let mut out = vec![T::default(); n];
+    let mut out = crate::alloc::filled(n, T::default());
     if n > 0 {
         let (plan, ds) = plan_for(x, &idx.shape, dim);
         let (xd, id) = (x.data(), idx.data());
@@ -80,7 +80,7 @@ pub fn index_select<T: Copy + Default + Send + Sync>(
     shape[dim] = k;
     let outer: usize = shape[..dim].iter().product();
     let inner: usize = shape[dim + 1..].iter().product();
-    let mut out = vec![T::default(); outer * k * inner];
+    let mut out = crate::alloc::filled(outer * k * inner, T::default());
     let xd = x.data();
     for o in 0..outer {
         for (j, &i) in idx.data().iter().enumerate() {

@@ -69,7 +69,7 @@ pub fn cat<T: Elem>(xs: Vec<CpuTensor<T>>, dim: usize) -> CpuTensor<T> {
     let outer: usize = shape[..dim].iter().product();
     let inner: usize = shape[dim + 1..].iter().product();
     let row = shape[dim] * inner;
-    let mut out = vec![T::default(); outer * row];
+    let mut out = crate::alloc::filled(outer * row, T::default());
     let mut off = 0;
     for t in &xs {
         let chunk = t.shape[dim] * inner;
