@@ -4,7 +4,7 @@
 Same shapes and protocol as the Rust bench: 2 threads, f32, median of 5 runs after 2 warm-ups;
 matmul n x n; post-norm TransformerEncoderLayer (d 256, 8 heads, FFN 1024, ReLU, no dropout),
 forward and forward+backward of y.sum() w.r.t. the input and all parameters.
-Usage: python3 examples/bench_reference.py [--only matmul|encoder]   (pip install torch)
+Usage: python3 examples/bench_reference.py [--only matmul|gemm|encoder]   (pip install torch)
 """
 import json
 import sys
@@ -40,6 +40,29 @@ def bench_matmul(out):
         out[f"matmul_{n}_gflops"] = round(2 * n**3 / (ms * 1e-3) / 1e9, 2)
 
 
+GEMM_SHAPES = [  # bench.rs GEMM_SHAPES: (name, m, n, k, ta, tb)
+    ("qkv_fwd", 2048, 768, 256, False, True),
+    ("ffn2_fwd", 2048, 256, 1024, False, True),
+    ("ffn1_dx", 2048, 256, 1024, False, False),
+    ("qkv_dw", 768, 256, 2048, True, False),
+    ("ffn2_dw", 256, 1024, 2048, True, False),
+]
+
+
+def bench_gemm_shapes(out):
+    for name, m, n, k, ta, tb in GEMM_SHAPES:
+        a = torch.randn(k, m).t() if ta else torch.randn(m, k)
+        b = torch.randn(n, k).t() if tb else torch.randn(k, n)
+        reps = 4
+
+        def run():
+            for _ in range(reps):
+                torch.mm(a, b)
+
+        ms = median_ms(run) / reps
+        out[f"gemm_{name}_gflops"] = round(2 * m * n * k / (ms * 1e-3) / 1e9, 2)
+
+
 def bench_encoder(out):
     d, h, ffn = 256, 8, 1024
     for bs, n in ((8, 256), (4, 1024)):
@@ -59,7 +82,7 @@ def bench_encoder(out):
         out[f"encoder_layer_fwd_bwd_ms_B{bs}_N{n}_D{d}"] = round(median_ms(fb), 2)
 
 
-SECTIONS = [("matmul", bench_matmul), ("encoder", bench_encoder)]
+SECTIONS = [("matmul", bench_matmul), ("gemm", bench_gemm_shapes), ("encoder", bench_encoder)]
 
 if __name__ == "__main__":
     only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else None

@@ -32,6 +32,7 @@ type Section = (&'static str, fn(&mut Map<String, Value>));
 
 const SECTIONS: &[Section] = &[
     ("matmul", bench_matmul),
+    ("gemm", bench_gemm_shapes),
     ("encoder", bench_encoder),
     ("data", bench_data),
     ("features", bench_features),
@@ -102,6 +103,35 @@ fn bench_matmul(out: &mut Map<String, Value>) {
         }) / reps as f64;
         let gflops = 2.0 * (n as f64).powi(3) / (ms * 1e-3) / 1e9;
         out.insert(format!("matmul_{n}_gflops"), Value::from(round2(gflops)));
+    }
+}
+
+/// The encoder layer's GEMMs at B8 N256 (2048 tokens): `(name, m, n, k, ta, tb)` with `A`
+/// stored `[m, k]` (`[k, m]` when `ta`) and `B` `[k, n]` (`[n, k]` when `tb`): forward
+/// `X @ W^T`, input gradient `dY @ W` and weight gradient `dY^T @ X`. Shared with
+/// `bench_reference.py`.
+const GEMM_SHAPES: &[(&str, usize, usize, usize, bool, bool)] = &[
+    ("qkv_fwd", 2048, 768, 256, false, true),
+    ("ffn2_fwd", 2048, 256, 1024, false, true),
+    ("ffn1_dx", 2048, 256, 1024, false, false),
+    ("qkv_dw", 768, 256, 2048, true, false),
+    ("ffn2_dw", 256, 1024, 2048, true, false),
+];
+
+fn bench_gemm_shapes(out: &mut Map<String, Value>) {
+    type B = Fwd;
+    for &(name, m, n, k, ta, tb) in GEMM_SHAPES {
+        let a = rand_tensor::<B, 2>(if ta { [k, m] } else { [m, k] }, 1, 1.0);
+        let b = rand_tensor::<B, 2>(if tb { [n, k] } else { [k, n] }, 2, 1.0);
+        let reps = 4;
+        let ms = median_ms(|| {
+            for _ in 0..reps {
+                std::hint::black_box(a.matmul_t(&b, ta, tb));
+            }
+            sync();
+        }) / reps as f64;
+        let gflops = 2.0 * (m * n * k) as f64 / (ms * 1e-3) / 1e9;
+        out.insert(format!("gemm_{name}_gflops"), Value::from(round2(gflops)));
     }
 }
 

@@ -2,7 +2,6 @@
 //! `parts` blocks (on multiples of the micro-tile so that tiles stay full), each an independent
 //! sequential GEMM with its own packing. Packing is repeated per block, which costs `O(k n)` or
 //! `O(m k)` against `O(m n k)` of arithmetic; in exchange no thread ever waits on another.
-//! When `A` is read in place, blocks are cut along `n` so that only `B` (split) is packed.
 
 use super::kernel::{MR, NR};
 use super::pack::View;
@@ -32,13 +31,10 @@ pub fn split(whole: Block, parts: usize, run: &(dyn Fn(Block) + Sync)) {
         return;
     }
     let p0 = parts / 2;
-    // With `A` read in place (contiguous rows) a column split repeats nothing, while a row
-    // split makes every block pack all of `B`; otherwise cut the longer side.
-    let by_rows = if whole.a.cs == 1 && whole.n >= 4 * NR {
-        false
-    } else {
-        whole.m * NR >= whole.n * MR
-    };
+    // The longer side, in tiles. (Cutting `n` whenever `A` is read in place, which avoids
+    // packing `B` twice, measured slower on the encoder's shapes: both threads then stream all
+    // of `A`.)
+    let by_rows = whole.m * NR >= whole.n * MR;
     let (first, second) = if by_rows {
         let mid = cut(whole.m, p0, parts, MR * 4);
         let mut lo = whole;
