@@ -150,3 +150,39 @@ pub unsafe fn kernel_12x32<const DIRECT: bool>(
         each_row!(store_part);
     }
 }
+
+/// Packs one `NR`-column panel of a transposed `B` (column `j` of the panel is the contiguous
+/// run `src + j * ld`, `w <= NR` columns) into `kc` steps of `NR` floats, zero-padding columns
+/// past `w`: two 16-lane gathers per step instead of 32 strided scalar moves. Used for
+/// `X @ W^T` and attention's `q k^T`, where `B` arrives transposed.
+///
+/// # Safety
+/// The CPU supports AVX-512F; `src + j * ld + p` is readable for `j < w`, `p < kc`; `dst`
+/// holds `kc * NR` floats; `31 * ld` fits an `i32`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+pub unsafe fn pack_b_panel_transposed(
+    dst: *mut f32,
+    src: *const f32,
+    ld: usize,
+    kc: usize,
+    w: usize,
+) {
+    let ld = ld as i32;
+    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let idx0 = _mm512_mullo_epi32(lane, _mm512_set1_epi32(ld));
+    let idx1 = _mm512_add_epi32(idx0, _mm512_set1_epi32(16 * ld));
+    let lanes = |n: usize| -> __mmask16 { ((1u32 << n.min(16)) - 1) as __mmask16 };
+    let (m0, m1) = (lanes(w), lanes(w.saturating_sub(16)));
+    let zero = _mm512_setzero_ps();
+    for p in 0..kc {
+        // SAFETY: masked lanes cover only the `w` readable columns; `dst` holds `kc` steps.
+        unsafe {
+            let base = src.wrapping_add(p);
+            let v0 = _mm512_mask_i32gather_ps::<4>(zero, m0, idx0, base);
+            let v1 = _mm512_mask_i32gather_ps::<4>(zero, m1, idx1, base);
+            _mm512_storeu_ps(dst.add(p * NR), v0);
+            _mm512_storeu_ps(dst.add(p * NR + 16), v1);
+        }
+    }
+}

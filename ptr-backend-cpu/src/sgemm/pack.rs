@@ -48,6 +48,18 @@ pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, 
                     row[w..].fill(0.0);
                 }
             }
+        } else if b.rs == 1 && NR * b.cs < i32::MAX as usize {
+            // SAFETY: columns `jp .. jp + w` of rows `p0 .. p0 + kc` are inside the block, and
+            // the sgemm entry points run only where AVX-512 is present.
+            unsafe {
+                super::kernel::pack_b_panel_transposed(
+                    out.as_mut_ptr(),
+                    b.ptr.add(jp * b.cs + p0),
+                    b.cs,
+                    kc,
+                    w,
+                )
+            };
         } else {
             if w < NR {
                 out.fill(0.0);
