@@ -392,6 +392,69 @@ pub fn exp_f32(x: f32) -> f32 {
 mod tests {
     use super::exp_f32;
 
+    /// The f32 GEMM paths (AVX-512 kernel here, faer elsewhere) agree: both are run on this CPU,
+    /// so the faer fallback of CPUs without AVX-512 stays tested. Tolerance: f32 sums of `k`
+    /// products of magnitude <= 0.25 in different orders differ by well under `k * 2^-22`.
+    #[test]
+    fn f32_gemm_paths_agree() {
+        use std::mem::MaybeUninit;
+        let mut seed = 7u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        };
+        for &(m, n, k) in &[(1, 1, 1), (37, 70, 300), (130, 33, 65), (300, 260, 40)] {
+            for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
+                let a: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
+                let b: Vec<f32> = (0..k * n).map(|_| rnd()).collect();
+                let run = |f: fn(
+                    &mut [MaybeUninit<f32>],
+                    &[f32],
+                    &[f32],
+                    usize,
+                    usize,
+                    usize,
+                    bool,
+                    bool,
+                    bool,
+                )| {
+                    let mut c = vec![MaybeUninit::uninit(); m * n];
+                    f(&mut c, &a, &b, m, n, k, ta, tb, true);
+                    c.into_iter()
+                        .map(|v| unsafe { v.assume_init() })
+                        .collect::<Vec<f32>>()
+                };
+                let (ours, faer) = (run(super::gemm_f32), run(super::faer_gemm_f32));
+                let tol = k as f32 * 2f32.powi(-22);
+                for (i, (x, y)) in ours.iter().zip(&faer).enumerate() {
+                    assert!(
+                        (x - y).abs() <= tol,
+                        "m{m} n{n} k{k} ta{ta} tb{tb} [{i}]: {x} vs {y}"
+                    );
+                }
+                let (lda, ldb, ldc) = (
+                    if ta { m } else { k } + 3,
+                    if tb { k } else { n } + 2,
+                    n + 5,
+                );
+                let a2: Vec<f32> = (0..(if ta { k } else { m }) * lda).map(|_| rnd()).collect();
+                let b2: Vec<f32> = (0..(if tb { n } else { k }) * ldb).map(|_| rnd()).collect();
+                let c0: Vec<f32> = (0..m * ldc).map(|_| rnd()).collect();
+                let (mut c1, mut c2) = (c0.clone(), c0.clone());
+                super::gemm_seq_f32(&mut c1, ldc, &a2, lda, ta, &b2, ldb, tb, m, n, k, 0.5, true);
+                super::faer_gemm_seq_f32(
+                    &mut c2, ldc, &a2, lda, ta, &b2, ldb, tb, m, n, k, 0.5, true,
+                );
+                for (i, (x, y)) in c1.iter().zip(&c2).enumerate() {
+                    assert!(
+                        (x - y).abs() <= tol,
+                        "seq m{m} n{n} k{k} ta{ta} tb{tb} [{i}]: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn exp_f32_matches_libm() {
         // Relative error bound 4 ulp (2.4e-7) over the normal range; the f64 exp is the reference.
