@@ -1,4 +1,5 @@
-//! CPU backend: contiguous row-major tensors in `Arc` buffers (copy-on-write), faer matmul, rayon
+//! CPU backend: contiguous row-major tensors in `Arc` buffers (copy-on-write), an AVX-512 f32 GEMM
+//! (`sgemm`; faer for f64 and on CPUs without AVX-512), rayon
 //! parallelism for large elementwise ops and reductions, fused softmax, layer norm and attention
 //! (DESIGN.md section 4).
 
