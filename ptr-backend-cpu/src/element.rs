@@ -1,6 +1,7 @@
 //! `CpuFloat`: the float elements the CPU backend computes in (f32, f64), with the per-type kernels
-//! that cannot be written generically: GEMM through faer (whole-matrix, split across the rayon
-//! pool, and a sequential strided form for fused kernels), a fast `exp` and the error function.
+//! that cannot be written generically: GEMM (whole-matrix, split across the rayon pool, and a
+//! sequential strided form for fused kernels) through the crate's AVX-512 `sgemm` for f32 where
+//! the CPU has it and through faer otherwise, a fast `exp` and the error function.
 
 use crate::sgemm;
 use faer::linalg::matmul::matmul;

@@ -1,6 +1,6 @@
-//! Batched matmul with broadcast batch dims on faer. A batch that broadcasts the right operand is
-//! folded into one tall GEMM (the Linear-layer case); otherwise small batches run in parallel with
-//! sequential GEMMs and large ones one after another with faer's own threading.
+//! Batched matmul with broadcast batch dims on `CpuFloat::gemm`. A batch that broadcasts the right
+//! operand is folded into one tall GEMM (the Linear-layer case); otherwise small batches run in
+//! parallel with sequential GEMMs and large ones one after another, each split over the pool.
 
 use crate::element::CpuFloat;
 use crate::strided::broadcast_strides;
