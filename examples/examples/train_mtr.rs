@@ -35,7 +35,9 @@ use ptr_models::metrics::{BreakdownMetrics, MotionMetricsReport};
 use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig};
 use ptr_models::scenario::synth::{write_dataset, SynthConfig};
 use ptr_models::scenario::{DatasetReader, Scenario};
-use ptr_models::train::mtr::{headline_metrics, predicted_modes};
+use ptr_models::train::mtr::{
+    behaviour_subsets, headline_metrics, mtr_output_lr_groups, predicted_modes,
+};
 use ptr_models::train::{evaluate_mtr, predict_mtr, MtrSource, Trainer, TrainerConfig};
 use ptr_models::viz::{build_scene, SceneOptions};
 use rand::rngs::StdRng;
@@ -108,6 +110,14 @@ struct Args {
     /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
     #[arg(long)]
     png: Option<PathBuf>,
+    /// Learning-rate factor of the trajectory regressors' output layers (see
+    /// `train::mtr::mtr_output_lr_groups`).
+    #[arg(long)]
+    out_lr: Option<f64>,
+    /// Also print the held-out metrics of the model and constant velocity per behaviour
+    /// (stationary / straight / turning, Waymo's trajectory classifier) and object type.
+    #[arg(long)]
+    breakdown: bool,
 }
 
 fn load_glob(glob: &str) -> Result<Vec<Scenario>, Box<dyn Error>> {
@@ -218,6 +228,74 @@ fn table(model: &MotionMetricsReport, cv: &MotionMetricsReport) {
             f(&cv.average)
         );
     }
+}
+
+/// Per behaviour group and object type: minADE (mean over the 3 s, 5 s, 8 s steps) and the 8 s
+/// miss rate of the model and constant velocity, with the number of agents at 8 s.
+fn behaviour_table(
+    model: &Mtr<B>,
+    val: &[Scenario],
+    sample: &SampleConfig,
+) -> Result<(), Box<dyn Error>> {
+    println!(
+        "{:<11} {:<17} {:>5} {:>9} {:>9} {:>9} {:>9}",
+        "behaviour", "type", "n", "ADE mtr", "ADE cv", "MR8 mtr", "MR8 cv"
+    );
+    for (group, scenes) in behaviour_subsets(val) {
+        if scenes.is_empty() {
+            continue;
+        }
+        let m = evaluate_mtr(model, &scenes, sample, 8)?;
+        let cv = evaluate_baseline(
+            scenes.iter().cloned().map(Ok),
+            Baseline::ConstantVelocity,
+            false,
+            false,
+        )?
+        .report;
+        for t in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"] {
+            let ade = |r: &MotionMetricsReport| {
+                let v: Vec<f64> = [3, 5, 15]
+                    .iter()
+                    .filter_map(|s| r.breakdowns.get(&format!("{t}_{s}")))
+                    .filter(|b| !b.is_empty())
+                    .map(|b| b.min_ade)
+                    .collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            };
+            let at8 = |r: &MotionMetricsReport| r.breakdowns.get(&format!("{t}_15")).cloned();
+            let (Some(m8), Some(c8)) = (at8(&m), at8(&cv)) else {
+                continue;
+            };
+            if m8.is_empty() {
+                continue;
+            }
+            let n: usize = scenes
+                .iter()
+                .map(|s| {
+                    s.tracks_to_predict
+                        .iter()
+                        .filter(|r| {
+                            s.tracks
+                                .get(r.track_index as usize)
+                                .is_some_and(|tr| tr.object_type.proto_name() == t)
+                        })
+                        .count()
+                })
+                .sum();
+            println!(
+                "{:<11} {:<17} {:>5} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+                group,
+                t,
+                n,
+                ade(&m),
+                ade(&cv),
+                m8.miss_rate,
+                c8.miss_rate
+            );
+        }
+    }
+    Ok(())
 }
 
 fn draw(
@@ -338,8 +416,16 @@ fn main() -> Result<(), Box<dyn Error>> {
         max_seconds: Some(budget),
         max_steps: a.max_steps.or(quick_steps),
         out_dir: Some(a.out.clone()),
+        lr_multipliers: a
+            .out_lr
+            .map(|f| mtr_output_lr_groups(&cfg, f))
+            .unwrap_or_default(),
         ..TrainerConfig::default()
     };
+    if !tcfg.lr_multipliers.is_empty() {
+        let g = ptr_models::train::trainer::LrGroups::<B>::snapshot(&tcfg.lr_multipliers, &model);
+        eprintln!("lr groups: {:?}", g.paths());
+    }
     let source = MtrSource::new(
         train,
         sample.clone(),
@@ -387,6 +473,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     )?
     .report;
     table(&report, &cv);
+    if a.breakdown {
+        behaviour_table(&trainer.model, &val, &sample)?;
+    }
     let png = a
         .png
         .clone()

@@ -302,3 +302,61 @@ pub fn headline_metrics(report: &MotionMetricsReport) -> BTreeMap<String, f64> {
     );
     m
 }
+
+/// The behaviour group of a ground-truth track for the diagnostic breakdown: `stationary`,
+/// `straight` (Waymo's STRAIGHT, STRAIGHT_LEFT, STRAIGHT_RIGHT) or `turning` (the turns and
+/// U-turns), from Waymo's trajectory classifier (`metrics::classify_track`).
+pub fn behaviour_group(scenario: &Scenario, track: usize) -> Option<&'static str> {
+    use crate::metrics::TrajectoryType as T;
+    let t = crate::metrics::classify_track(scenario.current_index(), scenario.tracks.get(track)?)?;
+    Some(match t {
+        T::Stationary => "stationary",
+        T::Straight | T::StraightLeft | T::StraightRight => "straight",
+        _ => "turning",
+    })
+}
+
+/// `scenarios` split by the behaviour group of their tracks to predict: per group, copies of the
+/// scenes that have such tracks, with `tracks_to_predict` restricted to them (the metrics then
+/// cover only that group; `average` and the per-type breakdowns keep their meaning).
+pub fn behaviour_subsets(scenarios: &[Scenario]) -> BTreeMap<&'static str, Vec<Scenario>> {
+    let mut out: BTreeMap<&'static str, Vec<Scenario>> = BTreeMap::new();
+    for group in ["stationary", "straight", "turning"] {
+        let v: Vec<Scenario> = scenarios
+            .iter()
+            .filter_map(|s| {
+                let mut c = s.clone();
+                c.tracks_to_predict.retain(|r| {
+                    usize::try_from(r.track_index)
+                        .ok()
+                        .and_then(|i| behaviour_group(s, i))
+                        == Some(group)
+                });
+                (!c.tracks_to_predict.is_empty()).then_some(c)
+            })
+            .collect();
+        out.insert(group, v);
+    }
+    out
+}
+
+/// Parameter groups ([`TrainerConfig::lr_multipliers`](super::TrainerConfig)) that train the
+/// output layers of the trajectory regressors, the last Linear of every decoder layer's
+/// `motion_reg_heads` and of the `dense_future_head`, at `factor` times the learning rate.
+///
+/// Why: those layers emit positions and velocities in metres (up to ~90 m at 8 s) from unit-scale
+/// features; under Adam a weight moves about `lr` per step, so with PyTorch's default init the
+/// output scale needs thousands of steps to grow (MTR trains ~2 M steps). In a few-hundred-step
+/// CPU run the heads stay too small and too coarse for slow agents. Model math unchanged.
+pub fn mtr_output_lr_groups(
+    cfg: &crate::models::mtr::MtrConfig,
+    factor: f64,
+) -> Vec<(String, f64)> {
+    // `build_mlps` with BatchNorm: [Linear, BN, ReLU] per hidden layer, so the last Linear of a
+    // 3-layer head is Sequential index 6.
+    let mut g: Vec<(String, f64)> = (0..cfg.decoder.num_decoder_layers)
+        .map(|l| (format!("motion_decoder.motion_reg_heads.{l}.6."), factor))
+        .collect();
+    g.push(("motion_decoder.dense_future_head.6.".into(), factor));
+    g
+}

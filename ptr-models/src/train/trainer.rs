@@ -80,6 +80,10 @@ pub struct TrainerConfig {
     pub out_dir: Option<PathBuf>,
     /// Print progress lines.
     pub progress: bool,
+    /// Parameter groups: `(path prefix, factor)`; a parameter whose path starts with a prefix
+    /// (the first match) trains at `factor` times the learning rate (PyTorch's per-group `lr`;
+    /// none: every parameter at `lr`, as MTR). See [`LrGroups`].
+    pub lr_multipliers: Vec<(String, f64)>,
 }
 
 impl Default for TrainerConfig {
@@ -104,6 +108,7 @@ impl Default for TrainerConfig {
             max_seconds: None,
             out_dir: None,
             progress: true,
+            lr_multipliers: Vec::new(),
         }
     }
 }
@@ -181,6 +186,95 @@ pub fn step_seed(seed: u64, step: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// Per-group learning rates on top of [`AdamW`]: AdamW's update of a parameter is proportional
+/// to `lr` (Adam's normalised step and the decoupled weight decay alike), so training a group at
+/// `factor * lr` is `w_old + factor * (w_adamw - w_old)`. The values before the step are kept
+/// for the matching parameters only (small output layers in practice).
+pub struct LrGroups<B: AutodiffBackend> {
+    old: Vec<(String, f64, Tensor<B::Inner, 1>)>,
+}
+
+fn group_factor(groups: &[(String, f64)], path: &str) -> Option<f64> {
+    groups
+        .iter()
+        .find(|(prefix, _)| path.starts_with(prefix.as_str()))
+        .map(|g| g.1)
+        .filter(|&f| f != 1.0)
+}
+
+struct Snapshot<'a, B: AutodiffBackend> {
+    groups: &'a [(String, f64)],
+    old: Vec<(String, f64, Tensor<B::Inner, 1>)>,
+}
+
+impl<B: AutodiffBackend> ParamVisitor<B> for Snapshot<'_, B> {
+    fn param<const D: usize>(&mut self, path: &str, p: &Param<B, D>) {
+        if let Some(f) = group_factor(self.groups, path) {
+            let n = p.val().numel();
+            self.old
+                .push((path.to_string(), f, p.val().inner().reshape([n])));
+        }
+    }
+}
+
+struct Apply<'a, B: AutodiffBackend> {
+    old: &'a [(String, f64, Tensor<B::Inner, 1>)],
+    next: usize,
+}
+
+impl<B: AutodiffBackend> ParamVisitorMut<B> for Apply<'_, B> {
+    fn param<const D: usize>(&mut self, path: &str, p: &mut Param<B, D>) {
+        let Some((name, f, old)) = self.old.get(self.next) else {
+            return;
+        };
+        if name != path {
+            return;
+        }
+        self.next += 1;
+        let dims = p.dims();
+        let n = p.val().numel();
+        let new = p.val().inner().reshape([n]);
+        let w = old.add(&new.sub(old).mul_scalar(*f));
+        p.set(Tensor::from_inner(w.reshape(dims)).require_grad());
+    }
+}
+
+impl<B: AutodiffBackend> LrGroups<B> {
+    /// The values of `model`'s parameters in a group with a factor other than 1.
+    pub fn snapshot<M: Module<B>>(groups: &[(String, f64)], model: &M) -> Self {
+        let mut v = Snapshot {
+            groups,
+            old: Vec::new(),
+        };
+        if !groups.is_empty() {
+            model.visit("", &mut v);
+        }
+        LrGroups { old: v.old }
+    }
+
+    /// The paths of the parameters in a group (factor other than 1).
+    pub fn paths(&self) -> Vec<&str> {
+        self.old.iter().map(|o| o.0.as_str()).collect()
+    }
+
+    /// After the optimiser step: scales each group's update by its factor.
+    pub fn apply<M: Module<B>>(&self, model: &mut M) {
+        if self.old.is_empty() {
+            return;
+        }
+        let mut v = Apply {
+            old: &self.old,
+            next: 0,
+        };
+        model.visit_mut("", &mut v);
+        assert_eq!(
+            v.next,
+            self.old.len(),
+            "LrGroups::apply: the model's parameters changed since the snapshot"
+        );
+    }
 }
 
 /// Evaluation callback: the model and the epoch just finished; returns metrics to log.
@@ -316,7 +410,9 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                     return Err(non_finite("gradient norm", norm));
                 }
                 let lr = self.config.lr_at_step(epoch, self.state.step);
+                let groups = LrGroups::snapshot(&self.config.lr_multipliers, &self.model);
                 self.optim.step(lr, &mut self.model, &grads);
+                groups.apply(&mut self.model);
                 drop(grads);
                 let scenes = M::num_scenes(&batch);
                 self.state.step += 1;
