@@ -12,10 +12,13 @@
 //! - `--config NAME|FILE` model config (`full`, `small`, `tiny` or a JSON file of `MtrConfig`);
 //! - `--resume DIR` continue from a checkpoint (a run's `--out` or a checkpoint directory);
 //! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
-//! - `--quick` the `tiny` MTR for 480 steps (batch 4, lr 1e-2, 20 warm-up steps, cosine decay;
-//!   about two to three minutes on 2 cores, capped at 170 s), evaluated every epoch, ending with
+//! - `--quick` the `tiny` MTR for 480 steps (batch 4, lr 5e-3, 20 warm-up steps, cosine decay, the
+//!   trajectory regressors' output layers at 10x the learning rate; about two minutes on 2 cores,
+//!   capped at 170 s), evaluated every epoch on 40 of its 120 held-out scenes, ending with
 //!   one JSON line `{"model": {...}, "constant_velocity": {...}, "headline": {...}}` of the
 //!   `average` metrics (and the 8 s ones under `headline`).
+//! - `--breakdown` also prints the held-out metrics per behaviour (stationary / straight /
+//!   turning) and object type;
 //! - `--features wgpu` (a cargo feature) trains on the wgpu backend instead of the CPU one.
 
 use std::collections::BTreeMap;
@@ -75,6 +78,9 @@ struct Args {
     /// Sum the classification loss over the center agents as MTR's code does (default: mean).
     #[arg(long)]
     official_cls_sum: bool,
+    /// Weight of the classification loss (MTR: 1).
+    #[arg(long)]
+    cls_weight: Option<f64>,
     /// Stop after this many optimizer steps (besides the time budget).
     #[arg(long)]
     max_steps: Option<u64>,
@@ -111,7 +117,8 @@ struct Args {
     #[arg(long)]
     png: Option<PathBuf>,
     /// Learning-rate factor of the trajectory regressors' output layers (see
-    /// `train::mtr::mtr_output_lr_groups`).
+    /// `train::mtr::mtr_output_lr_groups`; default 10, 1 for `full` and `official-small`, which
+    /// keep MTR's recipe).
     #[arg(long)]
     out_lr: Option<f64>,
     /// Also print the held-out metrics of the model and constant velocity per behaviour
@@ -298,6 +305,54 @@ fn behaviour_table(
     Ok(())
 }
 
+/// Diagnostic of the held-out stationary agents (up to 16 scenes): how often the query whose
+/// intention point is nearest (0, 0) scores best, and the mean distance from (0, 0) and the mean
+/// sigma_x of its 8 s endpoint (eval mode).
+fn stationary_probe(model: &Mtr<B>, val: &[Scenario], sample: &SampleConfig) {
+    use ptr_core::prelude::*;
+    let subsets = behaviour_subsets(val);
+    let scenes: Vec<Scenario> = subsets["stationary"].iter().take(16).cloned().collect();
+    let mut rng = StdRng::seed_from_u64(0);
+    let samples: Vec<_> = scenes
+        .iter()
+        .filter_map(|s| build_sample(s, sample, &mut rng).ok())
+        .collect();
+    if samples.is_empty() {
+        return;
+    }
+    let batch = ptr_models::features::batch::collate(&samples);
+    let mut m = model.clone();
+    m.set_training(false);
+    let out = no_grad(|| {
+        m.forward(&ptr_models::models::mtr::MtrInput::<B>::from_batch(
+            &batch,
+            &Default::default(),
+        ))
+    });
+    let last = out.layers.last().expect("a decoder layer");
+    let [b, k, t, c] = last.trajs.dims();
+    let p = last.scores.to_vec_f32();
+    let tr = last.trajs.to_vec_f32();
+    let pts = out.intention_points.to_vec_f32();
+    let (mut top, mut dist, mut sx) = (0usize, 0f32, 0f32);
+    for i in 0..b {
+        let d = |q: usize| pts[(i * k + q) * 2].hypot(pts[(i * k + q) * 2 + 1]);
+        let q0 = (0..k).min_by(|&x, &y| d(x).total_cmp(&d(y))).unwrap_or(0);
+        let sc = &p[i * k..(i + 1) * k];
+        top += usize::from(sc.iter().all(|&v| v <= sc[q0]));
+        let e = &tr[((i * k + q0) * t + t - 1) * c..];
+        dist += e[0].hypot(e[1]);
+        sx += e[2].exp();
+    }
+    let n = b.max(1) as f32;
+    println!(
+        "stationary agents ({b}): the query nearest (0, 0) scores best for {:.0} %; its 8 s endpoint is {:.2} m from (0, 0), sigma_x {:.2} m",
+        100.0 * top as f32 / n,
+        dist / n,
+        sx / n
+    );
+}
+
 fn draw(
     model: &Mtr<B>,
     scene: &Scenario,
@@ -326,10 +381,13 @@ fn main() -> Result<(), Box<dyn Error>> {
     if a.official_cls_sum {
         cfg.loss.official_cls_sum = true;
     }
+    if let Some(w) = a.cls_weight {
+        cfg.loss.cls = w;
+    }
     let (n_train, n_val, budget) = if a.quick {
         (
             a.train_scenes.unwrap_or(240),
-            a.val_scenes.unwrap_or(40),
+            a.val_scenes.unwrap_or(120),
             a.max_seconds.unwrap_or(170.0),
         )
     } else {
@@ -401,11 +459,12 @@ fn main() -> Result<(), Box<dyn Error>> {
     let tcfg = TrainerConfig {
         epochs: a.epochs.unwrap_or(1000),
         // Short CPU runs: MTR's 1e-4 (tuned for 30 epochs of WOMD) barely moves a small model in
-        // a few hundred steps; 1e-2 with warm-up and cosine decay is the best of 1e-3, 3e-3, 1e-2
-        // on the tiny config (the note's learning curves).
+        // a few hundred steps. --quick: 5e-3 with warm-up and cosine decay, the output layers of
+        // the trajectory regressors at 10x (--out-lr): the best of lr 3e-3 / 5e-3 / 1e-2 and
+        // factors 1 / 5 / 10 / 20 on the held-out scenes (1e-2 alone was noisy and too slow).
         lr: a.lr.unwrap_or(match (cfg.name.as_str(), a.quick) {
-            ("full", _) => 1e-4,
-            (_, true) => 1e-2,
+            ("full" | "official-small", _) => 1e-4,
+            (_, true) => 5e-3,
             _ => 1e-3,
         }),
         seed: a.seed,
@@ -416,10 +475,11 @@ fn main() -> Result<(), Box<dyn Error>> {
         max_seconds: Some(budget),
         max_steps: a.max_steps.or(quick_steps),
         out_dir: Some(a.out.clone()),
-        lr_multipliers: a
-            .out_lr
-            .map(|f| mtr_output_lr_groups(&cfg, f))
-            .unwrap_or_default(),
+        lr_multipliers: match a.out_lr {
+            Some(f) => mtr_output_lr_groups(&cfg, f),
+            None if matches!(cfg.name.as_str(), "full" | "official-small") => Vec::new(),
+            None => mtr_output_lr_groups(&cfg, 10.0),
+        },
         ..TrainerConfig::default()
     };
     if !tcfg.lr_multipliers.is_empty() {
@@ -475,6 +535,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     table(&report, &cv);
     if a.breakdown {
         behaviour_table(&trainer.model, &val, &sample)?;
+        stationary_probe(&trainer.model, &val, &sample);
     }
     let png = a
         .png

@@ -13,7 +13,7 @@ use ptr_models::features::batch::MtrBatch;
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::models::mtr::{Mtr, MtrConfig};
-use ptr_models::train::mtr::headline_metrics;
+use ptr_models::train::mtr::{headline_metrics, mtr_output_lr_groups};
 use ptr_models::train::{evaluate_mtr, BatchSource, MtrSource, TrainError, Trainer, TrainerConfig};
 use support::mtr as s;
 
@@ -187,18 +187,20 @@ fn non_finite_loss_stops_and_names_the_batch() {
 }
 
 /// The end-to-end acceptance check of issue 7: the `tiny` MTR trained for `STEPS` steps (batch 4,
-/// AdamW lr 1e-2 with a 20-step linear warm-up and a cosine decay, MTR's global-norm clip 1000)
-/// on `TRAIN` synthetic scenes beats constant velocity on `VAL` held-out synthetic scenes (other
-/// seeds) in minADE (the `average` breakdown) and in minADE at 8 s (mean over the object types
-/// present). Deterministic (seeded data, init and batch order); 16 min
-/// in the dev profile on 2 cores shared with two other builds (load 7-9), so a few minutes on an
-/// idle 2-core machine (estimated). The learning curve goes to stderr.
+/// AdamW lr `LR` with a 20-step linear warm-up and a cosine decay, MTR's global-norm clip 1000,
+/// the trajectory regressors' output layers at `OUT_LR` times the learning rate:
+/// `train::mtr::mtr_output_lr_groups`) on `TRAIN` synthetic scenes beats constant velocity on
+/// `VAL` held-out synthetic scenes (other seeds) in minADE (the `average` breakdown), minADE at
+/// 8 s and miss rate at 8 s (means over the object types present). Deterministic (seeded data,
+/// init and batch order). The learning curve and the numbers go to stderr.
 #[test]
 fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
     const STEPS: u64 = 960;
     const TRAIN: usize = 240;
-    const VAL: usize = 40;
+    const VAL: usize = 120;
     const POLYLINES: usize = 48;
+    const LR: f64 = 5e-3;
+    const OUT_LR: f64 = 10.0;
     let train = s::scenes(TRAIN, 100);
     let val = s::scenes(VAL, 200);
     let sc = s::sample_config(POLYLINES);
@@ -207,11 +209,12 @@ fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
     let model: Mtr<B> = cfg.init(s::intention(&train, &sc, k), &Default::default(), 0);
     let tcfg = TrainerConfig {
         epochs: 1000,
-        lr: 1e-2,
+        lr: LR,
         warmup_steps: 20,
         cosine_steps: Some(STEPS),
         max_steps: Some(STEPS),
         progress: false,
+        lr_multipliers: mtr_output_lr_groups(&cfg, OUT_LR),
         ..TrainerConfig::default()
     };
     let mut t = Trainer::new(model, tcfg).unwrap();
@@ -240,23 +243,56 @@ fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
         .report,
     );
     eprintln!("model {m:?}\nconstant velocity {cv:?}");
-    assert!(
-        m["min_ade"] < cv["min_ade"],
-        "minADE {} vs constant velocity {}",
-        m["min_ade"],
-        cv["min_ade"]
+    for key in ["min_ade", "min_ade_8s", "miss_rate_8s"] {
+        assert!(
+            m[key] < cv[key],
+            "{key}: model {} vs constant velocity {}",
+            m[key],
+            cv[key]
+        );
+    }
+}
+
+/// A parameter group at factor `f` moves `f` times as far as plain AdamW in the same step; the
+/// other parameters move exactly as with plain AdamW (`train::trainer::LrGroups`).
+#[test]
+fn lr_groups_scale_the_adamw_update() {
+    use ptr_core::nn::LinearConfig;
+    use ptr_core::optim::{AdamW, AdamWConfig};
+    use ptr_core::prelude::*;
+    use ptr_models::train::trainer::LrGroups;
+    use ptr_models::train::LrGroup;
+    use rand::SeedableRng;
+
+    let dev = Default::default();
+    let lin = LinearConfig::new(3, 2)
+        .init::<B>(&dev, &mut rand::rngs::StdRng::seed_from_u64(4))
+        .require_grad();
+    let x = Tensor::<B, 2>::from_vec(vec![0.5f32, -1.0, 2.0, 1.5, 0.25, -0.75], [2, 3], &dev);
+    let groups = vec![LrGroup::new("weight", 3.0)];
+    let step = |grouped: bool| {
+        let mut m = lin.clone();
+        let grads = m.forward(&x).square().sum().backward();
+        let g = LrGroups::snapshot(if grouped { &groups } else { &[] }, &m);
+        AdamW::<B>::new(AdamWConfig::default()).step(1e-2, &mut m, &grads);
+        g.apply(&mut m);
+        m
+    };
+    let (plain, grouped) = (step(false), step(true));
+    let v = |t: &Tensor<B, 2>| t.to_vec_f32();
+    let (w0, w1, w3) = (
+        v(lin.weight.val()),
+        v(plain.weight.val()),
+        v(grouped.weight.val()),
     );
-    assert!(
-        m["min_ade_8s"] < cv["min_ade_8s"],
-        "minADE at 8 s {} vs constant velocity {}",
-        m["min_ade_8s"],
-        cv["min_ade_8s"]
-    );
-    // The 8 s miss rate is printed, not asserted: at this budget it does not yet beat constant
-    // velocity (measured: 0.491 vs 0.428, while the average miss rate is 0.330 vs 0.345 and
-    // minADE 1.250 vs 1.425; pedestrians and the few cyclists lag, vehicles are level).
-    eprintln!(
-        "8 s miss rate: model {:.3}, constant velocity {:.3}",
-        m["miss_rate_8s"], cv["miss_rate_8s"]
-    );
+    for i in 0..w0.len() {
+        let (d1, d3) = (w1[i] - w0[i], w3[i] - w0[i]);
+        // Adam's first step moves each weight by about lr; f32 rounding of the blend ~1e-7.
+        assert!(
+            d1.abs() > 1e-3 && (d3 - 3.0 * d1).abs() < 1e-6,
+            "{i}: {d1} {d3}"
+        );
+    }
+    let b = |m: &ptr_core::nn::Linear<B>| m.bias.as_ref().unwrap().val().to_vec_f32();
+    assert_eq!(b(&plain), b(&grouped));
 }

@@ -12,4 +12,6 @@ pub mod trainer;
 pub use checkpoint::{latest_checkpoint, CheckpointError, TrainerState};
 pub use log::JsonlLog;
 pub use mtr::{evaluate_mtr, mtr_submission, predict_mtr, MtrSource};
-pub use trainer::{BatchSource, StepOutcome, TrainError, TrainModel, Trainer, TrainerConfig};
+pub use trainer::{
+    BatchSource, LrGroup, StepOutcome, TrainError, TrainModel, Trainer, TrainerConfig,
+};

@@ -341,22 +341,31 @@ pub fn behaviour_subsets(scenarios: &[Scenario]) -> BTreeMap<&'static str, Vec<S
 }
 
 /// Parameter groups ([`TrainerConfig::lr_multipliers`](super::TrainerConfig)) that train the
-/// output layers of the trajectory regressors, the last Linear of every decoder layer's
-/// `motion_reg_heads` and of the `dense_future_head`, at `factor` times the learning rate.
+/// rows of the trajectory regressors' output layers that emit metres (the positions `mu_x, mu_y`
+/// and velocities `vx, vy` of every step; not `log_std`, `rho`), in the last Linear of every
+/// decoder layer's `motion_reg_heads` and of the `dense_future_head`, at `factor` times the
+/// learning rate.
 ///
-/// Why: those layers emit positions and velocities in metres (up to ~90 m at 8 s) from unit-scale
-/// features; under Adam a weight moves about `lr` per step, so with PyTorch's default init the
-/// output scale needs thousands of steps to grow (MTR trains ~2 M steps). In a few-hundred-step
-/// CPU run the heads stay too small and too coarse for slow agents. Model math unchanged.
+/// Why: those rows emit up to ~90 m at 8 s from unit-scale features; under Adam a weight moves
+/// about `lr` per step, so from PyTorch's default init the output scale takes thousands of steps
+/// to grow (MTR trains for ~2 M steps). In a few-hundred-step CPU run the heads stay too small
+/// and coarse (measured: minADE 2.03 vs 1.19 with factor 10, `tiny`, 480 steps). Model math
+/// unchanged.
 pub fn mtr_output_lr_groups(
     cfg: &crate::models::mtr::MtrConfig,
     factor: f64,
-) -> Vec<(String, f64)> {
+) -> Vec<super::trainer::LrGroup> {
     // `build_mlps` with BatchNorm: [Linear, BN, ReLU] per hidden layer, so the last Linear of a
-    // 3-layer head is Sequential index 6.
-    let mut g: Vec<(String, f64)> = (0..cfg.decoder.num_decoder_layers)
-        .map(|l| (format!("motion_decoder.motion_reg_heads.{l}.6."), factor))
+    // 3-layer head is Sequential index 6; its outputs are [t, 7] row-major.
+    let group = |prefix: String| super::trainer::LrGroup {
+        prefix,
+        factor,
+        row_period: 7,
+        rows: vec![0, 1, 5, 6],
+    };
+    let mut g: Vec<_> = (0..cfg.decoder.num_decoder_layers)
+        .map(|l| group(format!("motion_decoder.motion_reg_heads.{l}.6.")))
         .collect();
-    g.push(("motion_decoder.dense_future_head.6.".into(), factor));
+    g.push(group("motion_decoder.dense_future_head.6.".into()));
     g
 }

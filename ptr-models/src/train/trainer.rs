@@ -80,10 +80,10 @@ pub struct TrainerConfig {
     pub out_dir: Option<PathBuf>,
     /// Print progress lines.
     pub progress: bool,
-    /// Parameter groups: `(path prefix, factor)`; a parameter whose path starts with a prefix
-    /// (the first match) trains at `factor` times the learning rate (PyTorch's per-group `lr`;
-    /// none: every parameter at `lr`, as MTR). See [`LrGroups`].
-    pub lr_multipliers: Vec<(String, f64)>,
+    /// Parameter groups: a parameter whose path starts with a group's prefix (the first match)
+    /// trains at `factor` times the learning rate (PyTorch's per-group `lr`; none: every
+    /// parameter at `lr`, as MTR). See [`LrGroups`].
+    pub lr_multipliers: Vec<LrGroup>,
 }
 
 impl Default for TrainerConfig {
@@ -188,62 +188,124 @@ pub fn step_seed(seed: u64, step: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// One parameter group of [`TrainerConfig::lr_multipliers`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LrGroup {
+    /// Parameters whose path starts with this (the first matching group applies).
+    pub prefix: String,
+    pub factor: f64,
+    /// Only the output rows `r` (weight rows, bias entries) with `r % row_period` in `rows` get
+    /// the factor; 0: every element.
+    #[serde(default)]
+    pub row_period: usize,
+    #[serde(default)]
+    pub rows: Vec<usize>,
+}
+
+impl LrGroup {
+    pub fn new(prefix: impl Into<String>, factor: f64) -> Self {
+        LrGroup {
+            prefix: prefix.into(),
+            factor,
+            row_period: 0,
+            rows: Vec::new(),
+        }
+    }
+
+    /// Per-element factors of a parameter of `dims` (`[out]` bias or `[out, in]` weight).
+    fn factors(&self, dims: &[usize]) -> Option<Vec<f32>> {
+        if self.row_period == 0 {
+            return None;
+        }
+        let out = dims.first().copied().unwrap_or(1);
+        let inner: usize = dims.iter().skip(1).product();
+        let mut v = Vec::with_capacity(out * inner);
+        for r in 0..out {
+            let f = if self.rows.contains(&(r % self.row_period)) {
+                self.factor as f32
+            } else {
+                1.0
+            };
+            v.extend(std::iter::repeat_n(f, inner));
+        }
+        Some(v)
+    }
+}
+
 /// Per-group learning rates on top of [`AdamW`]: AdamW's update of a parameter is proportional
 /// to `lr` (Adam's normalised step and the decoupled weight decay alike), so training a group at
 /// `factor * lr` is `w_old + factor * (w_adamw - w_old)`. The values before the step are kept
 /// for the matching parameters only (small output layers in practice).
 pub struct LrGroups<B: AutodiffBackend> {
-    old: Vec<(String, f64, Tensor<B::Inner, 1>)>,
+    old: Vec<Saved<B>>,
 }
 
-fn group_factor(groups: &[(String, f64)], path: &str) -> Option<f64> {
-    groups
-        .iter()
-        .find(|(prefix, _)| path.starts_with(prefix.as_str()))
-        .map(|g| g.1)
-        .filter(|&f| f != 1.0)
+struct Saved<B: AutodiffBackend> {
+    path: String,
+    factor: f64,
+    /// Per-element factors (row-selective groups).
+    factors: Option<Tensor<B::Inner, 1>>,
+    value: Tensor<B::Inner, 1>,
 }
 
 struct Snapshot<'a, B: AutodiffBackend> {
-    groups: &'a [(String, f64)],
-    old: Vec<(String, f64, Tensor<B::Inner, 1>)>,
+    groups: &'a [LrGroup],
+    old: Vec<Saved<B>>,
 }
 
 impl<B: AutodiffBackend> ParamVisitor<B> for Snapshot<'_, B> {
     fn param<const D: usize>(&mut self, path: &str, p: &Param<B, D>) {
-        if let Some(f) = group_factor(self.groups, path) {
-            let n = p.val().numel();
-            self.old
-                .push((path.to_string(), f, p.val().inner().reshape([n])));
-        }
+        let Some(g) = self
+            .groups
+            .iter()
+            .find(|g| path.starts_with(g.prefix.as_str()))
+            .filter(|g| g.factor != 1.0)
+        else {
+            return;
+        };
+        let n = p.val().numel();
+        let value = p.val().inner().reshape([n]);
+        let factors = g
+            .factors(&p.dims())
+            .map(|f| Tensor::from_vec(f, [n], &value.device()));
+        self.old.push(Saved {
+            path: path.to_string(),
+            factor: g.factor,
+            factors,
+            value,
+        });
     }
 }
 
 struct Apply<'a, B: AutodiffBackend> {
-    old: &'a [(String, f64, Tensor<B::Inner, 1>)],
+    old: &'a [Saved<B>],
     next: usize,
 }
 
 impl<B: AutodiffBackend> ParamVisitorMut<B> for Apply<'_, B> {
     fn param<const D: usize>(&mut self, path: &str, p: &mut Param<B, D>) {
-        let Some((name, f, old)) = self.old.get(self.next) else {
+        let Some(s) = self.old.get(self.next) else {
             return;
         };
-        if name != path {
+        if s.path != path {
             return;
         }
         self.next += 1;
         let dims = p.dims();
         let n = p.val().numel();
-        let new = p.val().inner().reshape([n]);
-        let w = old.add(&new.sub(old).mul_scalar(*f));
+        let delta = p.val().inner().reshape([n]).sub(&s.value);
+        let delta = match &s.factors {
+            Some(f) => delta.mul(f),
+            None => delta.mul_scalar(s.factor),
+        };
+        let w = s.value.add(&delta);
         p.set(Tensor::from_inner(w.reshape(dims)).require_grad());
     }
 }
 
 impl<B: AutodiffBackend> LrGroups<B> {
     /// The values of `model`'s parameters in a group with a factor other than 1.
-    pub fn snapshot<M: Module<B>>(groups: &[(String, f64)], model: &M) -> Self {
+    pub fn snapshot<M: Module<B>>(groups: &[LrGroup], model: &M) -> Self {
         let mut v = Snapshot {
             groups,
             old: Vec::new(),
@@ -256,7 +318,7 @@ impl<B: AutodiffBackend> LrGroups<B> {
 
     /// The paths of the parameters in a group (factor other than 1).
     pub fn paths(&self) -> Vec<&str> {
-        self.old.iter().map(|o| o.0.as_str()).collect()
+        self.old.iter().map(|o| o.path.as_str()).collect()
     }
 
     /// After the optimiser step: scales each group's update by its factor.
