@@ -13,7 +13,7 @@
 //! - `--resume DIR` continue from a checkpoint (a run's `--out` or a checkpoint directory);
 //! - `--out DIR` where data, checkpoints, logs, pictures go (default `target/train_mtr`);
 //! - `--quick` the `tiny` MTR for 480 steps (batch 4, lr 5e-3, 20 warm-up steps, cosine decay, the
-//!   trajectory regressors' output layers at 10x the learning rate; about two minutes on 2 cores,
+//!   trajectory regressors' output rows in metres at 20x the learning rate; about two minutes on 2 cores,
 //!   capped at 170 s), evaluated every epoch on 40 of its 120 held-out scenes, ending with
 //!   one JSON line `{"model": {...}, "constant_velocity": {...}, "headline": {...}}` of the
 //!   `average` metrics (and the 8 s ones under `headline`).
@@ -117,7 +117,7 @@ struct Args {
     #[arg(long)]
     png: Option<PathBuf>,
     /// Learning-rate factor of the trajectory regressors' output layers (see
-    /// `train::mtr::mtr_output_lr_groups`; default 10, 1 for `full` and `official-small`, which
+    /// `train::mtr::mtr_output_lr_groups`; default 20, 1 for `full` and `official-small`, which
     /// keep MTR's recipe).
     #[arg(long)]
     out_lr: Option<f64>,
@@ -460,8 +460,8 @@ fn main() -> Result<(), Box<dyn Error>> {
         epochs: a.epochs.unwrap_or(1000),
         // Short CPU runs: MTR's 1e-4 (tuned for 30 epochs of WOMD) barely moves a small model in
         // a few hundred steps. --quick: 5e-3 with warm-up and cosine decay, the output layers of
-        // the trajectory regressors at 10x (--out-lr): the best of lr 3e-3 / 5e-3 / 1e-2 and
-        // factors 1 / 5 / 10 / 20 on the held-out scenes (1e-2 alone was noisy and too slow).
+        // the trajectory regressors at 20x (--out-lr): the best of lr 3e-3 / 5e-3 / 1e-2 and
+        // factors 1 / 5 / 10 / 20 on the held-out scenes of seeds 0 and 1 (1e-2 alone: too slow).
         lr: a.lr.unwrap_or(match (cfg.name.as_str(), a.quick) {
             ("full" | "official-small", _) => 1e-4,
             (_, true) => 5e-3,
@@ -478,7 +478,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         lr_multipliers: match a.out_lr {
             Some(f) => mtr_output_lr_groups(&cfg, f),
             None if matches!(cfg.name.as_str(), "full" | "official-small") => Vec::new(),
-            None => mtr_output_lr_groups(&cfg, 10.0),
+            None => mtr_output_lr_groups(&cfg, 20.0),
         },
         ..TrainerConfig::default()
     };

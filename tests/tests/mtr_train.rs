@@ -200,7 +200,7 @@ fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
     const VAL: usize = 120;
     const POLYLINES: usize = 48;
     const LR: f64 = 5e-3;
-    const OUT_LR: f64 = 10.0;
+    const OUT_LR: f64 = 20.0;
     let train = s::scenes(TRAIN, 100);
     let val = s::scenes(VAL, 200);
     let sc = s::sample_config(POLYLINES);

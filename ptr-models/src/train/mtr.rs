@@ -349,7 +349,7 @@ pub fn behaviour_subsets(scenarios: &[Scenario]) -> BTreeMap<&'static str, Vec<S
 /// Why: those rows emit up to ~90 m at 8 s from unit-scale features; under Adam a weight moves
 /// about `lr` per step, so from PyTorch's default init the output scale takes thousands of steps
 /// to grow (MTR trains for ~2 M steps). In a few-hundred-step CPU run the heads stay too small
-/// and coarse (measured: minADE 2.03 vs 1.19 with factor 10, `tiny`, 480 steps). Model math
+/// and coarse (measured, `tiny`, 480 steps: minADE 2.03 -> 1.00 with factor 20). Model math
 /// unchanged.
 pub fn mtr_output_lr_groups(
     cfg: &crate::models::mtr::MtrConfig,
