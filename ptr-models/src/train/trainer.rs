@@ -80,6 +80,10 @@ pub struct TrainerConfig {
     pub out_dir: Option<PathBuf>,
     /// Print progress lines.
     pub progress: bool,
+    /// Parameter groups: a parameter whose path starts with a group's prefix (the first match)
+    /// trains at `factor` times the learning rate (PyTorch's per-group `lr`; none: every
+    /// parameter at `lr`, as MTR). See [`LrGroups`].
+    pub lr_multipliers: Vec<LrGroup>,
 }
 
 impl Default for TrainerConfig {
@@ -104,6 +108,7 @@ impl Default for TrainerConfig {
             max_seconds: None,
             out_dir: None,
             progress: true,
+            lr_multipliers: Vec::new(),
         }
     }
 }
@@ -181,6 +186,157 @@ pub fn step_seed(seed: u64, step: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// One parameter group of [`TrainerConfig::lr_multipliers`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LrGroup {
+    /// Parameters whose path starts with this (the first matching group applies).
+    pub prefix: String,
+    pub factor: f64,
+    /// Only the output rows `r` (weight rows, bias entries) with `r % row_period` in `rows` get
+    /// the factor; 0: every element.
+    #[serde(default)]
+    pub row_period: usize,
+    #[serde(default)]
+    pub rows: Vec<usize>,
+}
+
+impl LrGroup {
+    pub fn new(prefix: impl Into<String>, factor: f64) -> Self {
+        LrGroup {
+            prefix: prefix.into(),
+            factor,
+            row_period: 0,
+            rows: Vec::new(),
+        }
+    }
+
+    /// Per-element factors of a parameter of `dims` (`[out]` bias or `[out, in]` weight).
+    fn factors(&self, dims: &[usize]) -> Option<Vec<f32>> {
+        if self.row_period == 0 {
+            return None;
+        }
+        let out = dims.first().copied().unwrap_or(1);
+        let inner: usize = dims.iter().skip(1).product();
+        let mut v = Vec::with_capacity(out * inner);
+        for r in 0..out {
+            let f = if self.rows.contains(&(r % self.row_period)) {
+                self.factor as f32
+            } else {
+                1.0
+            };
+            v.extend(std::iter::repeat_n(f, inner));
+        }
+        Some(v)
+    }
+}
+
+/// Per-group learning rates on top of [`AdamW`]: AdamW's update of a parameter is proportional
+/// to `lr` (Adam's normalised step and the decoupled weight decay alike), so training a group at
+/// `factor * lr` is `w_old + factor * (w_adamw - w_old)`. The values before the step are kept
+/// for the matching parameters only (small output layers in practice).
+pub struct LrGroups<B: AutodiffBackend> {
+    old: Vec<Saved<B>>,
+}
+
+struct Saved<B: AutodiffBackend> {
+    path: String,
+    factor: f64,
+    /// Per-element factors (row-selective groups).
+    factors: Option<Tensor<B::Inner, 1>>,
+    value: Tensor<B::Inner, 1>,
+}
+
+struct Snapshot<'a, B: AutodiffBackend> {
+    groups: &'a [LrGroup],
+    old: Vec<Saved<B>>,
+}
+
+impl<B: AutodiffBackend> ParamVisitor<B> for Snapshot<'_, B> {
+    fn param<const D: usize>(&mut self, path: &str, p: &Param<B, D>) {
+        let Some(g) = self
+            .groups
+            .iter()
+            .find(|g| path.starts_with(g.prefix.as_str()))
+            .filter(|g| g.factor != 1.0)
+        else {
+            return;
+        };
+        let n = p.val().numel();
+        let value = p.val().inner().reshape([n]);
+        let factors = g
+            .factors(&p.dims())
+            .map(|f| Tensor::from_vec(f, [n], &value.device()));
+        self.old.push(Saved {
+            path: path.to_string(),
+            factor: g.factor,
+            factors,
+            value,
+        });
+    }
+}
+
+struct Apply<'a, B: AutodiffBackend> {
+    old: &'a [Saved<B>],
+    next: usize,
+}
+
+impl<B: AutodiffBackend> ParamVisitorMut<B> for Apply<'_, B> {
+    fn param<const D: usize>(&mut self, path: &str, p: &mut Param<B, D>) {
+        let Some(s) = self.old.get(self.next) else {
+            return;
+        };
+        if s.path != path {
+            return;
+        }
+        self.next += 1;
+        let dims = p.dims();
+        let n = p.val().numel();
+        let delta = p.val().inner().reshape([n]).sub(&s.value);
+        let delta = match &s.factors {
+            Some(f) => delta.mul(f),
+            None => delta.mul_scalar(s.factor),
+        };
+        let w = s.value.add(&delta);
+        p.set(Tensor::from_inner(w.reshape(dims)).require_grad());
+    }
+}
+
+impl<B: AutodiffBackend> LrGroups<B> {
+    /// The values of `model`'s parameters in a group with a factor other than 1.
+    pub fn snapshot<M: Module<B>>(groups: &[LrGroup], model: &M) -> Self {
+        let mut v = Snapshot {
+            groups,
+            old: Vec::new(),
+        };
+        if !groups.is_empty() {
+            model.visit("", &mut v);
+        }
+        LrGroups { old: v.old }
+    }
+
+    /// The paths of the parameters in a group (factor other than 1).
+    pub fn paths(&self) -> Vec<&str> {
+        self.old.iter().map(|o| o.path.as_str()).collect()
+    }
+
+    /// After the optimiser step: scales each group's update by its factor.
+    pub fn apply<M: Module<B>>(&self, model: &mut M) {
+        if self.old.is_empty() {
+            return;
+        }
+        let mut v = Apply {
+            old: &self.old,
+            next: 0,
+        };
+        model.visit_mut("", &mut v);
+        assert_eq!(
+            v.next,
+            self.old.len(),
+            "LrGroups::apply: the model's parameters changed since the snapshot"
+        );
+    }
 }
 
 /// Evaluation callback: the model and the epoch just finished; returns metrics to log.
@@ -316,7 +472,9 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                     return Err(non_finite("gradient norm", norm));
                 }
                 let lr = self.config.lr_at_step(epoch, self.state.step);
+                let groups = LrGroups::snapshot(&self.config.lr_multipliers, &self.model);
                 self.optim.step(lr, &mut self.model, &grads);
+                groups.apply(&mut self.model);
                 drop(grads);
                 let scenes = M::num_scenes(&batch);
                 self.state.step += 1;
