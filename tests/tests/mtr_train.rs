@@ -107,6 +107,22 @@ fn resume_continues_with_identical_losses() {
         .unwrap();
     assert_eq!(first.state.step, 4);
     drop(first);
+    // Resumed at its step limit: no further step (and nothing written to the checkpoint).
+    let mut at_limit = Trainer::resume(
+        cfg.init::<B>(ip.clone(), &dev, 77),
+        tcfg(&part_dir, Some(4)),
+        &part_dir.join("checkpoints"),
+        &dev,
+    )
+    .unwrap();
+    at_limit
+        .fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| {
+            Ok(BTreeMap::new())
+        })
+        .unwrap();
+    assert_eq!(at_limit.state.step, 4);
+    assert!(at_limit.losses.is_empty(), "{:?}", at_limit.losses);
+    drop(at_limit);
     // A fresh model (different init seed: the checkpoint must replace everything).
     let mut resumed = Trainer::resume(
         cfg.init::<B>(ip, &dev, 77),

@@ -441,6 +441,10 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
         let mut window = (Instant::now(), 0usize, 0u64);
         let mut stop = false;
         while self.state.epoch < self.config.epochs {
+            // A run resumed at (or past) its step limit trains no further step.
+            if self.config.max_steps.is_some_and(|m| self.state.step >= m) {
+                return Ok(StepOutcome::Limit);
+            }
             let epoch = self.state.epoch;
             let nb = data.num_batches(epoch);
             let first = self.state.batch_in_epoch;
