@@ -31,10 +31,15 @@ pub fn split(whole: Block, parts: usize, run: &(dyn Fn(Block) + Sync)) {
         return;
     }
     let p0 = parts / 2;
-    // The longer side, in tiles. (Cutting `n` whenever `A` is read in place, which avoids
-    // packing `B` twice, measured slower on the encoder's shapes: both threads then stream all
-    // of `A`.)
-    let by_rows = whole.m * NR >= whole.n * MR;
+    // The longer side, in tiles; but with `A` read in place and `n >= m`, cut `n`: row blocks
+    // would each pack all of `B`, column blocks pack only their share (measured: 1024^3 ~146 ->
+    // ~184 GFLOP/s). For `m > n` (the encoder's shapes) rows stay faster: column blocks then
+    // both stream all of `A`.
+    let by_rows = if whole.a.cs == 1 && whole.n >= whole.m && whole.n >= 4 * NR {
+        false
+    } else {
+        whole.m * NR >= whole.n * MR
+    };
     let (first, second) = if by_rows {
         let mid = cut(whole.m, p0, parts, MR * 4);
         let mut lo = whole;
