@@ -237,6 +237,17 @@ fn table(model: &MotionMetricsReport, cv: &MotionMetricsReport) {
     }
 }
 
+/// The WOMD metrics of the constant-velocity baseline on `scenes`.
+fn constant_velocity(scenes: &[Scenario]) -> Result<MotionMetricsReport, Box<dyn Error>> {
+    let run = evaluate_baseline(
+        scenes.iter().cloned().map(Ok),
+        Baseline::ConstantVelocity,
+        false,
+        false,
+    )?;
+    Ok(run.report)
+}
+
 /// Per behaviour group and object type: minADE (mean over the 3 s, 5 s, 8 s steps) and the 8 s
 /// miss rate of the model and constant velocity, with the number of agents at 8 s.
 fn behaviour_table(
@@ -253,13 +264,7 @@ fn behaviour_table(
             continue;
         }
         let m = evaluate_mtr(model, &scenes, sample, 8)?;
-        let cv = evaluate_baseline(
-            scenes.iter().cloned().map(Ok),
-            Baseline::ConstantVelocity,
-            false,
-            false,
-        )?
-        .report;
+        let cv = constant_velocity(&scenes)?;
         for t in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"] {
             let ade = |r: &MotionMetricsReport| {
                 let v: Vec<f64> = [3, 5, 15]
@@ -525,13 +530,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         val.len(),
         val.len() as f64 / infer_s.max(1e-9)
     );
-    let cv = evaluate_baseline(
-        val.iter().cloned().map(Ok),
-        Baseline::ConstantVelocity,
-        false,
-        false,
-    )?
-    .report;
+    let cv = constant_velocity(&val)?;
     table(&report, &cv);
     if a.breakdown {
         behaviour_table(&trainer.model, &val, &sample)?;

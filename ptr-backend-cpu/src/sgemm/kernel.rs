@@ -105,6 +105,8 @@ pub unsafe fn kernel_12x32<const DIRECT: bool>(
         }
     }
     let va = _mm512_set1_ps(alpha);
+    // Full tiles store without masks: a merged masked-only store measured slower on the 256
+    // product (bench matmul_256, 3 rounds).
     if nr == NR {
         macro_rules! store_full {
             ($r:literal) => {
