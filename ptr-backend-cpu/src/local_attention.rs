@@ -6,40 +6,26 @@
 //! races, each work unit (a sample, or a slice of one sample's queries when there are fewer
 //! samples than threads) accumulates into its own per-sample buffers, summed afterwards.
 
+use crate::backend::CpuBackend;
 use crate::element::CpuFloat;
 use crate::tensor::CpuTensor;
 use rayon::prelude::*;
 
-/// Shapes `(b, n, kk, m, h, e, ev)`.
+/// Shapes `(b, n, kk, m, h, e, ev)`: the core's shape check, plus the index range (the kernel
+/// reads rows by index, where the composite's gather would check them itself).
 #[track_caller]
-fn dims<E>(
+fn dims<E: CpuFloat>(
     q: &CpuTensor<E>,
     k: &CpuTensor<E>,
     v: &CpuTensor<E>,
     index: &CpuTensor<i64>,
 ) -> (usize, usize, usize, usize, usize, usize, usize) {
-    let (qs, ks, vs, is) = (&q.shape, &k.shape, &v.shape, &index.shape);
-    let ok = qs.len() == 4
-        && ks.len() == 4
-        && vs.len() == 4
-        && is.len() == 3
-        && qs[0] == ks[0]
-        && qs[0] == vs[0]
-        && qs[0] == is[0]
-        && qs[1] == is[1]
-        && qs[2] == ks[2]
-        && qs[2] == vs[2]
-        && qs[3] == ks[3]
-        && ks[1] == vs[1];
-    assert!(
-        ok,
-        "gather_attention: q {qs:?}, k {ks:?}, v {vs:?}, index {is:?} are incompatible"
-    );
-    let m = ks[1];
+    let d = ptr_core::composite_local::gather_attention_dims::<CpuBackend<E>>(q, k, v, index);
+    let m = d.3;
     if let Some(&bad) = index.data().iter().find(|&&i| i < -1 || i >= m as i64) {
         panic!("gather_attention: index {bad} out of range for {m} keys (-1 = none)");
     }
-    (qs[0], qs[1], is[2], m, qs[2], qs[3], vs[3])
+    d
 }
 
 #[inline]
