@@ -34,20 +34,7 @@ fn scalar(f: &TensorFile, k: &str) -> f64 {
 }
 
 fn check(scalars: &std::collections::BTreeMap<String, f64>, f: &TensorFile, rel: f64) {
-    let pairs = [
-        ("loss", "total", 1.0),
-        ("loss_dense", "loss_dense_prediction", 1.0),
-        ("layer0/loss", "loss_layer0", 1.0),
-        ("layer1/loss", "loss_layer1", 1.0),
-        ("layer0/reg", "loss_layer0_reg_gmm", 1.0),
-        ("layer1/reg", "loss_layer1_reg_gmm", 1.0),
-        // MTR logs the velocity term with its weight 0.5 applied.
-        ("layer0/vel", "loss_layer0_reg_vel", 0.5),
-        ("layer1/vel", "loss_layer1_reg_vel", 0.5),
-        ("layer0/cls", "loss_layer0_cls", 1.0),
-        ("layer1/cls", "loss_layer1_cls", 1.0),
-    ];
-    for (ours, theirs, w) in pairs {
+    for (ours, theirs, w) in o::LOSS_NAMES {
         let got = scalars[ours] * w;
         let want = scalar(f, &format!("loss_evalbn.{theirs}"));
         let r = (got - want).abs() / want.abs();

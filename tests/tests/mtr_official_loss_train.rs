@@ -34,20 +34,8 @@ fn train_mode_losses_of_our_forward_match_get_loss() {
     let d = Default::default();
     let out = m.forward(&MtrInput::<F>::from_batch(&batch, &d));
     let l = mtr_loss(&out, &MtrTargets::from_batch(&batch, &d), &m.config.loss);
-    let pairs = [
-        ("loss", "total", 1.0),
-        ("loss_dense", "loss_dense_prediction", 1.0),
-        ("layer0/loss", "loss_layer0", 1.0),
-        ("layer1/loss", "loss_layer1", 1.0),
-        ("layer0/reg", "loss_layer0_reg_gmm", 1.0),
-        ("layer1/reg", "loss_layer1_reg_gmm", 1.0),
-        ("layer0/vel", "loss_layer0_reg_vel", 0.5),
-        ("layer1/vel", "loss_layer1_reg_vel", 0.5),
-        ("layer0/cls", "loss_layer0_cls", 1.0),
-        ("layer1/cls", "loss_layer1_cls", 1.0),
-    ];
     let mut worst: f64 = 0.0;
-    for (ours, theirs, wgt) in pairs {
+    for (ours, theirs, wgt) in o::LOSS_NAMES {
         let got = l.scalars[ours] * wgt;
         let h = f.get(&format!("loss.{theirs}")).unwrap();
         let want = h.to_f64()[0];

@@ -231,3 +231,19 @@ pub fn check_decoder(
         );
     }
 }
+
+/// Our loss scalars and the official MTR's `get_loss` names (under `loss.` / `loss_evalbn.`),
+/// with the factor that turns ours into theirs: MTR logs the velocity term with its weight 0.5
+/// applied.
+pub const LOSS_NAMES: [(&str, &str, f64); 10] = [
+    ("loss", "total", 1.0),
+    ("loss_dense", "loss_dense_prediction", 1.0),
+    ("layer0/loss", "loss_layer0", 1.0),
+    ("layer1/loss", "loss_layer1", 1.0),
+    ("layer0/reg", "loss_layer0_reg_gmm", 1.0),
+    ("layer1/reg", "loss_layer1_reg_gmm", 1.0),
+    ("layer0/vel", "loss_layer0_reg_vel", 0.5),
+    ("layer1/vel", "loss_layer1_reg_vel", 0.5),
+    ("layer0/cls", "loss_layer0_cls", 1.0),
+    ("layer1/cls", "loss_layer1_cls", 1.0),
+];
