@@ -12,6 +12,9 @@ pub const MR: usize = 12;
 /// Columns of the micro-tile (two 16-lane vectors of `B`).
 pub const NR: usize = 32;
 
+/// Steps ahead of the kernel that the `B` panel is prefetched.
+const B_LEAD: usize = 16;
+
 /// Runs `body!(r)` for every row index `r` of the tile as a literal, so the accumulator array
 /// is only ever indexed by constants and lives in registers (also at low optimisation levels).
 macro_rules! each_row {
@@ -31,20 +34,17 @@ macro_rules! each_row {
     };
 }
 
-/// `C[..mr, ..nr] = alpha * A @ B_panel` (`+= ...` when `accumulate`), with `A` either a packed
-/// panel (`DIRECT = false`: `kc * MR` floats, `MR` per step) or read in place from row-major
-/// storage (`DIRECT = true`: `mr` rows `lda` apart, `kc` contiguous floats each), which saves
-/// packing `A` when its rows are contiguous (the common `X @ W^T` and `dY @ W` products).
+/// `C[..mr, ..nr] = alpha * A_panel @ B_panel` (`+= ...` when `accumulate`), over `kc` steps of
+/// a packed `A` panel (`MR` floats per step) and a packed `B` panel (`NR` per step).
 ///
 /// # Safety
-/// The CPU supports AVX-512F; `a` is as above; `b` holds `kc * NR` floats (`NR` per step); `c`
-/// points at an `mr x nr` block (rows `ldc` apart) with `1 <= mr <= MR`, `nr <= NR`.
+/// The CPU supports AVX-512F; `a` holds `kc * MR` floats, `b` `kc * NR`; `c` points at an
+/// `mr x nr` block (rows `ldc` apart) with `1 <= mr <= MR`, `nr <= NR`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-pub unsafe fn kernel_12x32<const DIRECT: bool>(
+pub unsafe fn kernel_12x32(
     kc: usize,
     a: *const f32,
-    lda: usize,
     b: *const f32,
     c: *mut f32,
     ldc: usize,
@@ -69,39 +69,26 @@ pub unsafe fn kernel_12x32<const DIRECT: bool>(
             acc[$r][1] = _mm512_fmadd_ps(ar, $b1, acc[$r][1]);
         };
     }
-    if DIRECT {
-        // Rows past `mr` re-read the last row; their sums are never stored.
-        let rows: [*const f32; MR] = std::array::from_fn(|r| a.wrapping_add(r.min(mr - 1) * lda));
-        for p in 0..kc {
-            // SAFETY: step `p < kc` of the `B` panel.
-            let (b0, b1) = unsafe { (_mm512_loadu_ps(b), _mm512_loadu_ps(b.add(16))) };
-            macro_rules! step {
-                ($r:literal) => {
-                    // SAFETY: element `p < kc` of a row of `A` inside the block.
-                    update!($r, unsafe { *rows[$r].add(p) }, b0, b1);
-                };
-            }
-            each_row!(step);
-            // SAFETY: at most one past the panel end.
-            b = unsafe { b.add(NR) };
+    let mut a = a;
+    for _ in 0..kc {
+        // SAFETY: `p < kc` keeps both panel pointers in bounds (see the contract).
+        let (b0, b1) = unsafe { (_mm512_loadu_ps(b), _mm512_loadu_ps(b.add(16))) };
+        // The `B` panel streams from L2; the hardware prefetcher alone left the kernel
+        // ~10% short of its in-L1 speed (a 16-step lead measured best of 0 / 8 / 16).
+        let ahead = b.wrapping_add(B_LEAD * NR) as *const i8;
+        _mm_prefetch::<_MM_HINT_T0>(ahead);
+        _mm_prefetch::<_MM_HINT_T0>(ahead.wrapping_add(64));
+        macro_rules! step {
+            ($r:literal) => {
+                // SAFETY: row `$r < MR` of step `p`.
+                update!($r, unsafe { *a.add($r) }, b0, b1);
+            };
         }
-    } else {
-        let mut a = a;
-        for _ in 0..kc {
-            // SAFETY: `p < kc` keeps both panel pointers in bounds (see the contract).
-            let (b0, b1) = unsafe { (_mm512_loadu_ps(b), _mm512_loadu_ps(b.add(16))) };
-            macro_rules! step {
-                ($r:literal) => {
-                    // SAFETY: row `$r < MR` of step `p`.
-                    update!($r, unsafe { *a.add($r) }, b0, b1);
-                };
-            }
-            each_row!(step);
-            // SAFETY: one past the step, at most one past the panel end.
-            unsafe {
-                a = a.add(MR);
-                b = b.add(NR);
-            }
+        each_row!(step);
+        // SAFETY: one past the step, at most one past the panel end.
+        unsafe {
+            a = a.add(MR);
+            b = b.add(NR);
         }
     }
     let va = _mm512_set1_ps(alpha);
@@ -185,6 +172,37 @@ pub unsafe fn pack_b_panel_transposed(
             let v1 = _mm512_mask_i32gather_ps::<4>(zero, m1, idx1, base);
             _mm512_storeu_ps(dst.add(p * NR), v0);
             _mm512_storeu_ps(dst.add(p * NR + 16), v1);
+        }
+    }
+}
+
+/// Packs an `A` strip with contiguous rows (row `r` is the run `src + r * ld`, `mr <= MR` rows)
+/// into `kc` steps of `MR` floats, zero-padding rows past `mr`: one masked gather per step
+/// instead of `MR` strided scalar moves.
+///
+/// # Safety
+/// The CPU supports AVX-512F; `src + r * ld + p` is readable for `r < mr`, `p < kc`; `dst`
+/// holds `kc * MR + 4` floats (the last step's store is 16 lanes wide); `11 * ld` fits an `i32`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+pub unsafe fn pack_a_strip_rows(dst: *mut f32, src: *const f32, ld: usize, kc: usize, mr: usize) {
+    let lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    let idx = _mm512_mullo_epi32(lane, _mm512_set1_epi32(ld as i32));
+    let valid = ((1u32 << mr) - 1) as __mmask16;
+    let zero = _mm512_setzero_ps();
+    for p in 0..kc {
+        if p % 16 == 0 {
+            // Each row's line two lines on: the gathers otherwise wait on 12 misses at once.
+            for r in 0..mr {
+                _mm_prefetch::<_MM_HINT_T0>(src.wrapping_add(r * ld + p + 32) as *const i8);
+            }
+        }
+        // SAFETY: masked lanes read only the `mr` rows; steps are written in order, each 16-lane
+        // store spilling 4 floats into the next step (overwritten by it, or the slack past the
+        // panel end).
+        unsafe {
+            let v = _mm512_mask_i32gather_ps::<4>(zero, valid, idx, src.wrapping_add(p));
+            _mm512_storeu_ps(dst.add(p * MR), v);
         }
     }
 }

@@ -17,11 +17,13 @@ use pack::View;
 use std::cell::RefCell;
 use std::mem::MaybeUninit;
 
-/// Steps of the rank-`kc` update per packed block: `KC x NR` floats of one `B` panel (32 KiB).
-const KC: usize = 256;
-/// Columns of a packed `B` block: `KC x NC` floats (1 MiB) stay in the 2 MiB L2. (KC 256-512 and
-/// NC 512-1024 measured alike on the 1024 product; these keep the `A` strip at 12 KiB in L1.)
-const NC: usize = 1024;
+/// Steps of the rank-`kc` update per packed block: `KC x NR` floats of one `B` panel (64 KiB,
+/// streamed from L2) and `KC x MR` of the `A` panel (24 KiB, in L1). Each block is one pass of
+/// read-modify-write over `C`, which on this machine comes from memory: 512 halves those passes
+/// against 256 (matmul_1024 over 2 threads: ~178 -> ~227 GFLOP/s, 5 rounds, same minutes).
+const KC: usize = 512;
+/// Columns of a packed `B` block: `KC x NC` floats (1 MiB) stay in the 2 MiB L2.
+const NC: usize = 512;
 /// Cache-line alignment of the packing buffers, in floats.
 const ALIGN: usize = 16;
 
@@ -219,7 +221,7 @@ unsafe fn sgemm_raw(
     let (kc_max, nc_max) = (KC, NC);
     BUFFERS.with_borrow_mut(|buf| {
         let b_len = nc_max.min(n).div_ceil(NR) * NR * kc_max.min(k);
-        let need = b_len + kc_max * MR + 2 * ALIGN;
+        let need = b_len + kc_max * MR + 3 * ALIGN;
         if buf.len() < need {
             buf.resize(need, 0.0);
         }
@@ -232,33 +234,28 @@ unsafe fn sgemm_raw(
                 // SAFETY: the block lies inside `b`; `bbuf` holds every panel of it.
                 unsafe { pack::pack_b(bbuf, b, pc, jc, kc, nc) };
                 let acc = accumulate || pc > 0;
-                // `A` with contiguous rows is read in place; otherwise each strip is packed.
-                let direct = a.cs == 1;
                 for ic in (0..m).step_by(MR) {
                     let mr = MR.min(m - ic);
-                    let (a_ptr, lda) = if direct {
-                        (a.ptr.wrapping_add(ic * a.rs + pc), a.rs)
-                    } else {
-                        // SAFETY: the strip lies inside `a`.
-                        unsafe { pack::pack_a(abuf, a, ic, pc, mr, kc) };
-                        (abuf.as_ptr(), 0)
-                    };
+                    // SAFETY: the strip lies inside `a`; `abuf` holds a panel and its slack.
+                    unsafe { pack::pack_a(abuf, a, ic, pc, mr, kc) };
                     for (panel, jr) in (0..nc).step_by(NR).enumerate() {
                         let nr = NR.min(nc - jr);
                         let b_ptr = bbuf.as_ptr().wrapping_add(panel * kc * NR);
                         let c_ptr = c.wrapping_add(ic * ldc + jc + jr);
-                        // SAFETY: panels hold `kc` steps; the `mr x nr` block of `C` at
+                        // SAFETY: both panels hold `kc` steps; the `mr x nr` block of `C` at
                         // (ic, jc + jr) is inside `c`; AVX-512 is present (caller).
                         unsafe {
-                            if direct {
-                                kernel::kernel_12x32::<true>(
-                                    kc, a_ptr, lda, b_ptr, c_ptr, ldc, mr, nr, alpha, acc,
-                                )
-                            } else {
-                                kernel::kernel_12x32::<false>(
-                                    kc, a_ptr, lda, b_ptr, c_ptr, ldc, mr, nr, alpha, acc,
-                                )
-                            }
+                            kernel::kernel_12x32(
+                                kc,
+                                abuf.as_ptr(),
+                                b_ptr,
+                                c_ptr,
+                                ldc,
+                                mr,
+                                nr,
+                                alpha,
+                                acc,
+                            )
                         };
                     }
                 }

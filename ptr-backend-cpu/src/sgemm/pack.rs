@@ -5,6 +5,22 @@
 
 use super::kernel::{MR, NR};
 
+/// Rows ahead of the copy that `pack_b` prefetches.
+const B_ROWS_AHEAD: usize = 2;
+
+/// Starts fetching the cache line at `ptr` into L1 (a hint: never faults).
+#[inline(always)]
+fn prefetch(ptr: *const f32) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch is a hint that does not access memory architecturally.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(ptr.cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = ptr;
+}
+
 /// A strided read-only matrix: element `(i, j)` at `ptr + i * rs + j * cs`.
 #[derive(Clone, Copy)]
 pub struct View {
@@ -28,6 +44,36 @@ impl View {
 /// # Safety
 /// The block lies inside `b`; `dst` holds `ceil(nc / NR) * kc * NR` floats.
 pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, nc: usize) {
+    if b.cs == 1 {
+        // Row by row: each row of the block is one contiguous read (rows sit a page or more
+        // apart, so a panel-by-panel walk would start a new page, unprefetched, every step).
+        let full = nc / NR;
+        for p in 0..kc {
+            // SAFETY: `nc` contiguous columns of row `p0 + p` are inside the block.
+            let src = unsafe { std::slice::from_raw_parts(b.ptr.add((p0 + p) * b.rs + j0), nc) };
+            // The row a few steps on starts on another page, where the hardware prefetcher
+            // does not follow: fetch it while this one is copied.
+            let ahead = b.ptr.wrapping_add((p0 + p + B_ROWS_AHEAD) * b.rs + j0);
+            for panel in 0..full {
+                if p + B_ROWS_AHEAD < kc {
+                    prefetch(ahead.wrapping_add(panel * NR));
+                    prefetch(ahead.wrapping_add(panel * NR + 16));
+                }
+                let at = panel * kc * NR + p * NR;
+                let row: &mut [f32; NR] = (&mut dst[at..at + NR]).try_into().expect("NR floats");
+                *row = src[panel * NR..(panel + 1) * NR]
+                    .try_into()
+                    .expect("NR floats");
+            }
+            let w = nc - full * NR;
+            if w > 0 {
+                let at = full * kc * NR + p * NR;
+                dst[at..at + w].copy_from_slice(&src[full * NR..]);
+                dst[at + w..at + NR].fill(0.0);
+            }
+        }
+        return;
+    }
     for (panel, out) in dst
         .chunks_exact_mut(kc * NR)
         .take(nc.div_ceil(NR))
@@ -35,20 +81,7 @@ pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, 
     {
         let jp = j0 + panel * NR;
         let w = NR.min(j0 + nc - jp);
-        if b.cs == 1 {
-            for (p, row) in out.chunks_exact_mut(NR).enumerate() {
-                // SAFETY: `w` contiguous columns of row `p0 + p` are inside the block.
-                let src = unsafe { std::slice::from_raw_parts(b.ptr.add((p0 + p) * b.rs + jp), w) };
-                if w == NR {
-                    // Fixed-size: vector moves instead of a `memcpy` call per step.
-                    let row: &mut [f32; NR] = row.try_into().expect("NR floats per step");
-                    *row = src.try_into().expect("NR floats per step");
-                } else {
-                    row[..w].copy_from_slice(src);
-                    row[w..].fill(0.0);
-                }
-            }
-        } else if b.rs == 1 && NR * b.cs < i32::MAX as usize {
+        if b.rs == 1 && NR * b.cs < i32::MAX as usize {
             // SAFETY: columns `jp .. jp + w` of rows `p0 .. p0 + kc` are inside the block, and
             // the sgemm entry points run only where AVX-512 is present.
             unsafe {
@@ -77,8 +110,27 @@ pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, 
 /// Packs `A[i0 .. i0 + mr, p0 .. p0 + kc]` into one `kc x MR` panel (rows past `mr` zero).
 ///
 /// # Safety
-/// The strip lies inside `a`; `dst` holds `kc * MR` floats.
+/// The strip lies inside `a`; `dst` holds `kc * MR + 4` floats (slack for the gather path's
+/// 16-lane stores).
 pub unsafe fn pack_a(dst: &mut [f32], a: View, i0: usize, p0: usize, mr: usize, kc: usize) {
+    if a.cs == 1 && MR * a.rs < i32::MAX as usize {
+        assert!(
+            dst.len() >= kc * MR + 4,
+            "pack_a: slack for the 16-lane stores"
+        );
+        // SAFETY: rows `i0 .. i0 + mr`, columns `p0 .. p0 + kc` are inside the strip; the
+        // sgemm entry points run only where AVX-512 is present.
+        unsafe {
+            super::kernel::pack_a_strip_rows(
+                dst.as_mut_ptr(),
+                a.ptr.add(i0 * a.rs + p0),
+                a.rs,
+                kc,
+                mr,
+            )
+        };
+        return;
+    }
     let dst = &mut dst[..kc * MR];
     if a.rs == 1 {
         for (p, step) in dst.chunks_exact_mut(MR).enumerate() {

@@ -1,7 +1,9 @@
-//! Splitting one GEMM over the rayon pool: `C` is cut recursively along its longer side into
-//! `parts` blocks (on multiples of the micro-tile so that tiles stay full), each an independent
-//! sequential GEMM with its own packing. Packing is repeated per block, which costs `O(k n)` or
-//! `O(m k)` against `O(m n k)` of arithmetic; in exchange no thread ever waits on another.
+//! Splitting one GEMM over the rayon pool: `C` is cut into an `rows x cols` grid of `parts`
+//! blocks (on multiples of the micro-tile so that tiles stay full), each an independent
+//! sequential GEMM with its own packing, so no thread ever waits on another inside a product.
+//! The price is repeated packing: every row block packs its columns of `B` and every column
+//! block its rows of `A`, so the grid is chosen to pack the least, `k (rows n + cols m)` floats
+//! (on this machine packing streams from memory and was ~10% of a 1024 product per thread).
 
 use super::kernel::{MR, NR};
 use super::pack::View;
@@ -26,43 +28,65 @@ unsafe impl Sync for View {}
 
 /// Runs `run` on `parts` disjoint blocks of `whole`, in parallel where `parts > 1`.
 pub fn split(whole: Block, parts: usize, run: &(dyn Fn(Block) + Sync)) {
-    if parts <= 1 || (whole.m < 2 * MR && whole.n < 2 * NR) {
+    let (rows, cols) = grid(whole.m, whole.n, parts);
+    if rows * cols <= 1 {
         run(whole);
         return;
     }
-    let p0 = parts / 2;
-    // The longer side, in tiles; but with `A` read in place and `n >= m`, cut `n`: row blocks
-    // would each pack all of `B`, column blocks pack only their share (measured: 1024^3 ~146 ->
-    // ~184 GFLOP/s). For `m > n` (the encoder's shapes) rows stay faster: column blocks then
-    // both stream all of `A`.
-    let by_rows = if whole.a.cs == 1 && whole.n >= whole.m && whole.n >= 4 * NR {
-        false
-    } else {
-        whole.m * NR >= whole.n * MR
-    };
-    let (first, second) = if by_rows {
-        let mid = cut(whole.m, p0, parts, MR * 4);
+    split_grid(whole, rows, cols, run);
+}
+
+/// The `rows x cols` grid (`rows * cols = parts`, or fewer blocks where a side is too short for
+/// two tiles per block) with the least packing.
+pub fn grid(m: usize, n: usize, parts: usize) -> (usize, usize) {
+    let max_rows = (m / (2 * MR)).max(1);
+    let max_cols = (n / (2 * NR)).max(1);
+    (1..=parts.max(1))
+        .filter(|&rows| parts.is_multiple_of(rows))
+        .map(|rows| (rows.min(max_rows), (parts / rows).min(max_cols)))
+        // More blocks first (an idle thread costs more than packing), then the least packing,
+        // then row blocks (contiguous rows of `C`).
+        .min_by_key(|&(r, c)| {
+            (
+                std::cmp::Reverse(r * c),
+                r * n + c * m,
+                std::cmp::Reverse(r),
+            )
+        })
+        .unwrap_or((1, 1))
+}
+
+/// Cuts `whole` into `rows` row bands, each into `cols` column blocks, joined recursively.
+fn split_grid(whole: Block, rows: usize, cols: usize, run: &(dyn Fn(Block) + Sync)) {
+    if rows > 1 {
+        let r0 = rows / 2;
+        let mid = cut(whole.m, r0, rows, MR);
         let mut lo = whole;
         lo.m = mid;
         let mut hi = whole;
         hi.m = whole.m - mid;
         hi.a.ptr = whole.a.ptr.wrapping_add(mid * whole.a.rs);
         hi.c = whole.c.wrapping_add(mid * whole.ldc);
-        (lo, hi)
-    } else {
-        let mid = cut(whole.n, p0, parts, NR);
+        rayon::join(
+            move || split_grid(lo, r0, cols, run),
+            move || split_grid(hi, rows - r0, cols, run),
+        );
+    } else if cols > 1 {
+        let c0 = cols / 2;
+        let mid = cut(whole.n, c0, cols, NR);
         let mut lo = whole;
         lo.n = mid;
         let mut hi = whole;
         hi.n = whole.n - mid;
         hi.b.ptr = whole.b.ptr.wrapping_add(mid * whole.b.cs);
         hi.c = whole.c.wrapping_add(mid);
-        (lo, hi)
-    };
-    rayon::join(
-        move || split(first, p0, run),
-        move || split(second, parts - p0, run),
-    );
+        rayon::join(
+            move || split_grid(lo, 1, c0, run),
+            move || split_grid(hi, 1, cols - c0, run),
+        );
+    } else {
+        run(whole);
+    }
 }
 
 /// The split point of `len` for `p0` of `parts` shares, rounded to a multiple of `unit`.

@@ -143,3 +143,19 @@ fn sgemm_split_over_threads_matches_reference() {
         }
     }
 }
+
+#[test]
+fn split_grid_packs_the_least() {
+    use super::parallel::grid;
+    // Square: 2 x 2 packs each operand twice, 4 x 1 packs `B` four times.
+    assert_eq!(grid(1024, 1024, 4), (2, 2));
+    // Wide (the FFN weight gradient 256 x 1024): column blocks, each packing all of the small `A`.
+    assert_eq!(grid(256, 1024, 4), (1, 4));
+    // Tall (2048 tokens x 256 features): row blocks.
+    assert_eq!(grid(2048, 256, 4), (4, 1));
+    assert_eq!(grid(1024, 1024, 2), (2, 1));
+    // A side too short for two tiles per block is not cut.
+    assert_eq!(grid(20, 1000, 4), (1, 4));
+    assert_eq!(grid(20, 40, 4), (1, 1));
+    assert_eq!(grid(500, 500, 1), (1, 1));
+}
