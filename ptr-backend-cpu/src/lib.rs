@@ -18,6 +18,7 @@ mod sgemm;
 mod simd;
 mod sort;
 mod strided;
+mod team;
 mod tensor;
 
 pub use backend::{CpuBackend, CpuDevice};

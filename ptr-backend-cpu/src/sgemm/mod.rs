@@ -83,7 +83,7 @@ thread_local! {
 
 /// `C = alpha * op(A) @ op(B)` (`C += ...` when `accumulate`); `op(A)` is `m x k`, `op(B)`
 /// `k x n`, `C` row-major `m x n` with rows `ldc` apart. `parts > 1` splits the product into
-/// that many blocks over the rayon pool; 1 runs it on the calling thread.
+/// that many blocks run in parallel (`crate::team`); 1 runs it on the calling thread.
 ///
 /// Panics when an operand does not fit its slice, or (a programming error) when called on a
 /// CPU without AVX-512 (`available()` is false).

@@ -1,4 +1,4 @@
-//! Splitting one GEMM over the rayon pool: `C` is cut into an `rows x cols` grid of `parts`
+//! Splitting one GEMM over the threads (`crate::team`): `C` is cut into an `rows x cols` grid of `parts`
 //! blocks (on multiples of the micro-tile so that tiles stay full), each an independent
 //! sequential GEMM with its own packing, so no thread ever waits on another inside a product.
 //! The price is repeated packing: every row block packs its columns of `B` and every column
@@ -21,6 +21,8 @@ pub struct Block {
 
 // SAFETY: blocks of one product write disjoint parts of `C` and only read `A` and `B`.
 unsafe impl Send for Block {}
+// SAFETY: as above; a shared `Block` is only copied and cut into disjoint blocks.
+unsafe impl Sync for Block {}
 // SAFETY: as above.
 unsafe impl Send for View {}
 // SAFETY: as above.
@@ -56,41 +58,27 @@ pub fn grid(m: usize, n: usize, parts: usize) -> (usize, usize) {
         .unwrap_or((1, 1))
 }
 
-/// Cuts `whole` into `rows` row bands, each into `cols` column blocks, joined recursively.
+/// Runs the `rows x cols` blocks of `whole` as one team job (`crate::team`).
 fn split_grid(whole: Block, rows: usize, cols: usize, run: &(dyn Fn(Block) + Sync)) {
-    if rows > 1 {
-        let r0 = rows / 2;
-        let mid = cut(whole.m, r0, rows, MR);
-        let mut lo = whole;
-        lo.m = mid;
-        let mut hi = whole;
-        hi.m = whole.m - mid;
-        hi.a.ptr = whole.a.ptr.wrapping_add(mid * whole.a.rs);
-        hi.c = whole.c.wrapping_add(mid * whole.ldc);
-        rayon::join(
-            move || split_grid(lo, r0, cols, run),
-            move || split_grid(hi, rows - r0, cols, run),
-        );
-    } else if cols > 1 {
-        let c0 = cols / 2;
-        let mid = cut(whole.n, c0, cols, NR);
-        let mut lo = whole;
-        lo.n = mid;
-        let mut hi = whole;
-        hi.n = whole.n - mid;
-        hi.b.ptr = whole.b.ptr.wrapping_add(mid * whole.b.cs);
-        hi.c = whole.c.wrapping_add(mid);
-        rayon::join(
-            move || split_grid(lo, 1, c0, run),
-            move || split_grid(hi, 1, cols - c0, run),
-        );
-    } else {
-        run(whole);
-    }
+    let row_at = |r: usize| bound(whole.m, r, rows, MR);
+    let col_at = |c: usize| bound(whole.n, c, cols, NR);
+    crate::team::for_each(rows * cols, &|i| {
+        let (r, c) = (i / cols, i % cols);
+        let (i0, j0) = (row_at(r), col_at(c));
+        let mut blk = whole;
+        blk.m = row_at(r + 1) - i0;
+        blk.n = col_at(c + 1) - j0;
+        blk.a.ptr = whole.a.ptr.wrapping_add(i0 * whole.a.rs);
+        blk.b.ptr = whole.b.ptr.wrapping_add(j0 * whole.b.cs);
+        blk.c = whole.c.wrapping_add(i0 * whole.ldc + j0);
+        run(blk);
+    });
 }
 
-/// The split point of `len` for `p0` of `parts` shares, rounded to a multiple of `unit`.
-fn cut(len: usize, p0: usize, parts: usize, unit: usize) -> usize {
-    let ideal = len * p0 / parts;
-    (((ideal + unit / 2) / unit) * unit).clamp(1, len - 1)
+/// Start of share `p` of `parts` over `len`, on multiples of `unit` (`len` for `p == parts`).
+fn bound(len: usize, p: usize, parts: usize, unit: usize) -> usize {
+    if p == 0 || p >= parts {
+        return if p == 0 { 0 } else { len };
+    }
+    (((len * p / parts + unit / 2) / unit) * unit).clamp(1, len - 1)
 }
