@@ -7,7 +7,8 @@
 //! then park). The matmul_256 product (0.2 ms) was slower on two threads than on one.
 //!
 //! One job runs at a time: a caller that finds the team busy, or that is itself a rayon worker
-//! (whose pool is awake and would be oversubscribed), runs the parts through rayon instead.
+//! (whose pool is awake and would be oversubscribed), runs the parts through rayon instead;
+//! `PTR_CPU_GEMM_TEAM=0` sends every job there (no helper threads are started).
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering};
@@ -49,7 +50,12 @@ struct Helper {
 fn team() -> &'static Team {
     static TEAM: OnceLock<&'static Team> = OnceLock::new();
     TEAM.get_or_init(|| {
-        let n = rayon::current_num_threads().saturating_sub(1);
+        let enabled = std::env::var("PTR_CPU_GEMM_TEAM").map_or(true, |v| v != "0");
+        let n = if enabled {
+            rayon::current_num_threads().saturating_sub(1)
+        } else {
+            0
+        };
         let team: &'static Team = Box::leak(Box::new(Team {
             busy: Mutex::new(()),
             epoch: AtomicU32::new(0),
