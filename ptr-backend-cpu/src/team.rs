@@ -12,7 +12,7 @@
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Mutex, OnceLock, TryLockError};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
@@ -98,7 +98,15 @@ pub fn for_each(parts: usize, f: &Job<'_>) {
     {
         None
     } else {
-        team.busy.try_lock().ok()
+        match team.busy.try_lock() {
+            Ok(guard) => Some(guard),
+            // A part panicked under the last caller's guard; the team itself is intact.
+            Err(TryLockError::Poisoned(poisoned)) => {
+                team.busy.clear_poison();
+                Some(poisoned.into_inner())
+            }
+            Err(TryLockError::WouldBlock) => None,
+        }
     };
     let Some(_guard) = guard else {
         return rayon_for_each(0, parts, f);
@@ -269,7 +277,9 @@ mod tests {
             })
         });
         assert!(caught.is_err());
-        // The team still works afterwards.
+        // The team still works afterwards, and is not left disabled by a poisoned lock.
+        for_each(2, &|_| {});
+        assert!(!super::team().busy.is_poisoned());
         let n = std::sync::atomic::AtomicUsize::new(0);
         for_each(4, &|_| {
             n.fetch_add(1, Ordering::Relaxed);
