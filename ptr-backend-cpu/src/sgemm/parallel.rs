@@ -28,38 +28,10 @@ unsafe impl Send for View {}
 // SAFETY: as above.
 unsafe impl Sync for View {}
 
-/// Runs `run` on `parts` disjoint blocks of `whole`, in parallel where `parts > 1`.
+/// Runs `run` on the `rows x cols` blocks of `whole` (`grid`) as one team job (`crate::team`;
+/// a single block runs on the calling thread).
 pub fn split(whole: Block, parts: usize, run: &(dyn Fn(Block) + Sync)) {
     let (rows, cols) = grid(whole.m, whole.n, parts);
-    if rows * cols <= 1 {
-        run(whole);
-        return;
-    }
-    split_grid(whole, rows, cols, run);
-}
-
-/// The `rows x cols` grid (`rows * cols = parts`, or fewer blocks where a side is too short for
-/// two tiles per block) with the least packing.
-pub fn grid(m: usize, n: usize, parts: usize) -> (usize, usize) {
-    let max_rows = (m / (2 * MR)).max(1);
-    let max_cols = (n / (2 * NR)).max(1);
-    (1..=parts.max(1))
-        .filter(|&rows| parts.is_multiple_of(rows))
-        .map(|rows| (rows.min(max_rows), (parts / rows).min(max_cols)))
-        // More blocks first (an idle thread costs more than packing), then the least packing,
-        // then row blocks (contiguous rows of `C`).
-        .min_by_key(|&(r, c)| {
-            (
-                std::cmp::Reverse(r * c),
-                r * n + c * m,
-                std::cmp::Reverse(r),
-            )
-        })
-        .unwrap_or((1, 1))
-}
-
-/// Runs the `rows x cols` blocks of `whole` as one team job (`crate::team`).
-fn split_grid(whole: Block, rows: usize, cols: usize, run: &(dyn Fn(Block) + Sync)) {
     let row_at = |r: usize| bound(whole.m, r, rows, MR);
     let col_at = |c: usize| bound(whole.n, c, cols, NR);
     crate::team::for_each(rows * cols, &|i| {
@@ -75,10 +47,32 @@ fn split_grid(whole: Block, rows: usize, cols: usize, run: &(dyn Fn(Block) + Syn
     });
 }
 
-/// Start of share `p` of `parts` over `len`, on multiples of `unit` (`len` for `p == parts`).
+/// The `rows x cols` grid (`rows * cols = parts`, or fewer blocks where a side is too short for
+/// two tiles per block) with the least packing.
+pub fn grid(m: usize, n: usize, parts: usize) -> (usize, usize) {
+    let parts = parts.max(1);
+    let max_rows = (m / (2 * MR)).max(1);
+    let max_cols = (n / (2 * NR)).max(1);
+    (1..=parts)
+        .filter(|&rows| parts.is_multiple_of(rows))
+        .map(|rows| (rows.min(max_rows), (parts / rows).min(max_cols)))
+        // More blocks first (an idle thread costs more than packing), then the least packing,
+        // then row blocks (contiguous rows of `C`).
+        .min_by_key(|&(r, c)| {
+            (
+                std::cmp::Reverse(r * c),
+                r * n + c * m,
+                std::cmp::Reverse(r),
+            )
+        })
+        .unwrap_or((1, 1))
+}
+
+/// Start of share `p` of `parts` over `len`, on multiples of `unit` (0 and `len` at the ends).
 fn bound(len: usize, p: usize, parts: usize, unit: usize) -> usize {
-    if p == 0 || p >= parts {
-        return if p == 0 { 0 } else { len };
+    match p {
+        0 => 0,
+        p if p >= parts => len,
+        p => (((len * p / parts + unit / 2) / unit) * unit).clamp(1, len - 1),
     }
-    (((len * p / parts + unit / 2) / unit) * unit).clamp(1, len - 1)
 }
