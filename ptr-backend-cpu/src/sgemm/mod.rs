@@ -11,6 +11,7 @@
 mod kernel;
 mod pack;
 mod parallel;
+mod transpose;
 
 use kernel::{MR, NR};
 use pack::View;

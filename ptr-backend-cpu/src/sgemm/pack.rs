@@ -4,6 +4,7 @@
 //! Operands are read through (row stride, column stride) pairs, so transposed inputs need no copy.
 
 use super::kernel::{MR, NR};
+use super::transpose::transpose_runs;
 
 /// Rows ahead of the copy that `pack_b` prefetches.
 const B_ROWS_AHEAD: usize = 2;
@@ -81,18 +82,23 @@ pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, 
     {
         let jp = j0 + panel * NR;
         let w = NR.min(j0 + nc - jp);
-        if b.rs == 1 && NR * b.cs < i32::MAX as usize {
-            // SAFETY: columns `jp .. jp + w` of rows `p0 .. p0 + kc` are inside the block, and
-            // the sgemm entry points run only where AVX-512 is present.
+        if b.rs == 1 {
+            // SAFETY: columns `jp .. jp + w` of rows `p0 .. p0 + kc` are inside the block (each
+            // a contiguous run), `out` holds `kc` steps of `NR`, and the sgemm entry points run
+            // only where AVX-512 is present.
             unsafe {
-                super::kernel::pack_b_panel_transposed(
-                    out.as_mut_ptr(),
-                    b.ptr.add(jp * b.cs + p0),
+                let src = b.ptr.add(jp * b.cs + p0);
+                let out = out.as_mut_ptr();
+                transpose_runs(out, NR, src, b.cs, w.min(16), kc);
+                transpose_runs(
+                    out.add(16),
+                    NR,
+                    src.wrapping_add(16 * b.cs),
                     b.cs,
+                    w.saturating_sub(16),
                     kc,
-                    w,
-                )
-            };
+                );
+            }
         } else {
             if w < NR {
                 out.fill(0.0);
@@ -110,23 +116,25 @@ pub unsafe fn pack_b(dst: &mut [f32], b: View, p0: usize, j0: usize, kc: usize, 
 /// Packs `A[i0 .. i0 + mr, p0 .. p0 + kc]` into one `kc x MR` panel (rows past `mr` zero).
 ///
 /// # Safety
-/// The strip lies inside `a`; `dst` holds `kc * MR + 4` floats (slack for the gather path's
-/// 16-lane stores).
+/// The strip lies inside `a`; `dst` holds `kc * MR + 4` floats (slack for the transposing
+/// path's 16-lane stores).
 pub unsafe fn pack_a(dst: &mut [f32], a: View, i0: usize, p0: usize, mr: usize, kc: usize) {
-    if a.cs == 1 && MR * a.rs < i32::MAX as usize {
+    if a.cs == 1 {
         assert!(
             dst.len() >= kc * MR + 4,
             "pack_a: slack for the 16-lane stores"
         );
-        // SAFETY: rows `i0 .. i0 + mr`, columns `p0 .. p0 + kc` are inside the strip; the
-        // sgemm entry points run only where AVX-512 is present.
+        // SAFETY: rows `i0 .. i0 + mr` (contiguous runs), columns `p0 .. p0 + kc` are inside
+        // the strip; the 16-lane stores of `MR`-float steps fit the slack; the sgemm entry
+        // points run only where AVX-512 is present.
         unsafe {
-            super::kernel::pack_a_strip_rows(
+            transpose_runs(
                 dst.as_mut_ptr(),
+                MR,
                 a.ptr.add(i0 * a.rs + p0),
                 a.rs,
-                kc,
                 mr,
+                kc,
             )
         };
         return;
