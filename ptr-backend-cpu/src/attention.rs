@@ -31,10 +31,12 @@ pub struct Attn<'a, E> {
     pub scale: E,
 }
 
-/// Query rows per block: the block's `[rows, nk]` scores (two buffers in the backward) stay
-/// within about 512 KiB of f32.
+/// Query rows per block: the block's `[rows, nk]` scores take about 512 KiB of f32 (two such
+/// buffers in the backward). Every block re-packs `k^T` for its GEMM, so taller blocks pay
+/// off: 128 rather than 64 rows at `nk` 1024 took encoder fwd+bwd B4 N1024 from 573 to 476 ms
+/// (medians of 8 interleaved rounds; per-round ratio 0.89) on a 1 MiB-L2 Skylake-class VM.
 fn block_rows(nq: usize, nk: usize) -> usize {
-    (65_536 / nk.max(1)).clamp(16, 256).min(nq.max(1))
+    (131_072 / nk.max(1)).clamp(16, 256).min(nq.max(1))
 }
 
 impl<E: CpuFloat> Attn<'_, E> {
