@@ -3,8 +3,9 @@
 //! runs are read 16 steps at a time into 16 vectors and transposed in registers (the 4-stage
 //! unpack / shuffle network), so each step's values leave as one vector store.
 //!
-//! It replaced masked AVX-512 gathers, which are microcoded on Skylake-SP: on this project's
-//! 2.0 GHz Skylake-class VM the gather pack of `A` took 11.8 % of matmul_1024's profile.
+//! It replaced masked AVX-512 gathers (one load per lane, slow on Skylake-SP): on this project's
+//! 2.0 GHz Skylake-class VM the gather pack of `A` took 11.8 % of matmul_1024's profile, the
+//! transposing pack 5 %.
 
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
