@@ -2,18 +2,23 @@
 //! `p -= lr * wd * p`, then Adam with bias correction,
 //! `p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)`. State is kept per parameter path
 //! and saves to / loads from safetensors (`exp_avg.<path>`, `exp_avg_sq.<path>`, steps and config
-//! in the metadata).
+//! in the metadata). A load rejects a misspelt or missing config key and a non-finite moment.
 
 use crate::autodiff::{AutodiffBackend, Gradients};
 use crate::backend::Backend;
 use crate::nn::{Module, Param, ParamVisitorMut};
-use crate::record::{read_safetensors, write_safetensors, HostTensor, RecordError, TensorFile};
+use crate::record::{
+    check_finite, parse_config, read_safetensors, write_safetensors, HostTensor, RecordError,
+    TensorFile,
+};
 use crate::tensor::Tensor;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// Every field is required when read back (`AdamW::load`): a state file always has all four.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AdamWConfig {
     pub beta1: f64,
     pub beta2: f64,
@@ -113,22 +118,9 @@ impl<B: AutodiffBackend> AdamW<B> {
         if file.metadata.get("optimizer").map(String::as_str) != Some("adamw") {
             return Err(bad("optimizer", "not an AdamW state file"));
         }
-        let json = |e: serde_json::Error| RecordError::Json {
-            path: path.to_path_buf(),
-            msg: e.to_string(),
-        };
-        let config: AdamWConfig = serde_json::from_str(
-            file.metadata
-                .get("config")
-                .ok_or_else(|| bad("config", "missing"))?,
-        )
-        .map_err(json)?;
-        let steps: BTreeMap<String, u64> = serde_json::from_str(
-            file.metadata
-                .get("steps")
-                .ok_or_else(|| bad("steps", "missing"))?,
-        )
-        .map_err(json)?;
+        let meta = |key: &str| file.metadata.get(key).ok_or_else(|| bad(key, "missing"));
+        let config: AdamWConfig = parse_config(meta("config")?, path)?;
+        let steps: BTreeMap<String, u64> = parse_config(meta("steps")?, path)?;
         let mut state = BTreeMap::new();
         for (k, step) in steps {
             let get = |name: &str| {
@@ -137,6 +129,7 @@ impl<B: AutodiffBackend> AdamW<B> {
                 if t.shape.len() != 1 {
                     return Err(bad(&key, "expected a 1-D tensor"));
                 }
+                check_finite([(&key, t)], path)?;
                 Ok(t.to_tensor::<B::Inner, 1>(device))
             };
             let exp_avg = get("exp_avg")?;

@@ -63,6 +63,15 @@ pub enum RecordError {
         key: String,
         dtype: String,
     },
+    /// A weight, buffer or optimiser moment that is NaN or infinite: an error, not a warning,
+    /// because every output that depends on it would be NaN and training cannot recover from it.
+    #[error("{path}: tensor `{key}` has a non-finite value {value} at flat index {index}")]
+    NonFinite {
+        path: PathBuf,
+        key: String,
+        index: usize,
+        value: f64,
+    },
     #[error("{path}: record does not match the module: {report}")]
     Mismatch { path: PathBuf, report: LoadReport },
     #[error("{path}: key mapping failed at `{key}`: {msg}")]
@@ -73,6 +82,14 @@ pub enum RecordError {
     },
     #[error("{path}: {msg}")]
     Json { path: PathBuf, msg: String },
+    /// A config (or JSON metadata) that does not parse as its struct; `key` is the path of the
+    /// value that failed (`encoder.d_model`, `layers[1]`) or `(top level)`.
+    #[error("{path}: config key `{key}`: {msg}")]
+    Config {
+        path: PathBuf,
+        key: String,
+        msg: String,
+    },
     #[error("{path}: optimiser state `{key}`: {msg}")]
     Optim {
         path: PathBuf,

@@ -1,6 +1,7 @@
 //! Host tensors and safetensors files: read, and write atomically (temp file, fsync, rename).
 
 use super::error::RecordError;
+use super::layout::check_layout;
 use crate::backend::Backend;
 use crate::element::FloatElement;
 use crate::tensor::Tensor;
@@ -49,6 +50,21 @@ impl HostTensor {
             HostTensor::f64(shape, t.to_vec_f64())
         } else {
             HostTensor::f32(shape, t.to_vec_f32())
+        }
+    }
+
+    /// The flat index and value of the first NaN or infinite element (`None` for integer data).
+    pub fn first_non_finite(&self) -> Option<(usize, f64)> {
+        fn find<T: Copy + Into<f64>>(v: &[T]) -> Option<(usize, f64)> {
+            v.iter()
+                .map(|&x| x.into())
+                .enumerate()
+                .find(|(_, x): &(usize, f64)| !x.is_finite())
+        }
+        match &self.data {
+            HostData::F32(v) => find(v),
+            HostData::F64(v) => find(v),
+            HostData::I64(_) => None,
         }
     }
 
@@ -213,7 +229,10 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RecordError + '_ {
     }
 }
 
-/// Reads a safetensors file (F32, F64, F16-free; I64/I32 as I64, BOOL/U8 as I64).
+/// Reads a safetensors file: F32 and F64 as they are, I64/I32/BOOL/U8 as I64; any other dtype is an
+/// error naming the tensor (`RecordError::Dtype`), and so are a truncated file and a header longer
+/// than the file (`record::layout`). Values are not checked here (inputs may hold NaN on purpose);
+/// loading weights into a module rejects non-finite ones (`module_io::load_tensors`).
 pub fn read_safetensors(path: impl AsRef<Path>) -> Result<TensorFile, RecordError> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(io_err(path))?;
@@ -226,6 +245,7 @@ pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<TensorFile, Record
         path: path.to_path_buf(),
         msg: e.to_string(),
     };
+    check_layout(bytes, path)?;
     let (_, meta) = SafeTensors::read_metadata(bytes).map_err(fmt)?;
     let st = SafeTensors::deserialize(bytes).map_err(fmt)?;
     let mut out = TensorFile::default();

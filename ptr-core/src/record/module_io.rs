@@ -1,6 +1,8 @@
 //! Save and load a module's parameters and buffers as safetensors keyed by parameter path, with a
 //! report of missing keys, unexpected keys and shape mismatches. A load checks everything before it
-//! changes anything, so a failed load leaves the module as it was.
+//! changes anything, so a failed load leaves the module as it was. A NaN or infinite value in a
+//! tensor the module takes is an error naming the file, the key and the index
+//! (`RecordError::NonFinite`): such a weight makes every output that depends on it NaN.
 
 use super::error::{LoadReport, RecordError};
 use super::host::{read_safetensors, write_safetensors, HostTensor, TensorFile};
@@ -132,6 +134,10 @@ pub fn load_tensors<B: Backend, M: Module<B>>(
             report,
         });
     }
+    let taken = tensors
+        .iter()
+        .filter(|(k, _)| !report.unexpected.contains(k));
+    check_finite(taken, source)?;
     struct Set<'a>(&'a BTreeMap<String, HostTensor>);
     impl<B: Backend> ParamVisitorMut<B> for Set<'_> {
         fn param<const D: usize>(&mut self, path: &str, p: &mut Param<B, D>) {
@@ -149,6 +155,25 @@ pub fn load_tensors<B: Backend, M: Module<B>>(
     }
     module.visit_mut("", &mut Set(tensors));
     Ok(report)
+}
+
+/// The first NaN or infinite value among `tensors` as `RecordError::NonFinite`; `source` names the
+/// record.
+pub fn check_finite<'a>(
+    tensors: impl IntoIterator<Item = (&'a String, &'a HostTensor)>,
+    source: &Path,
+) -> Result<(), RecordError> {
+    for (key, t) in tensors {
+        if let Some((index, value)) = t.first_non_finite() {
+            return Err(RecordError::NonFinite {
+                path: source.to_path_buf(),
+                key: key.clone(),
+                index,
+                value,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Reads a safetensors file, applies `keymap` and loads the result into `module`. On an autodiff
