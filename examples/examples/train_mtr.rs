@@ -158,11 +158,7 @@ fn synthetic(dir: &Path, n: usize, seed: u64) -> Result<Vec<Scenario>, Box<dyn E
 }
 
 fn model_config(s: &str) -> Result<MtrConfig, Box<dyn Error>> {
-    if let Some(c) = MtrConfig::named(s) {
-        return Ok(c);
-    }
-    let text = std::fs::read_to_string(s).map_err(|e| format!("--config {s}: {e}"))?;
-    Ok(serde_json::from_str(&text).map_err(|e| format!("--config {s}: {e}"))?)
+    Ok(MtrConfig::named_or_file(s).map_err(|e| format!("--config: {e}"))?)
 }
 
 fn intention_points(

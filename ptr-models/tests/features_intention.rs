@@ -161,3 +161,47 @@ fn bad_intention_point_files_give_errors_naming_the_file_and_set() {
     let e = IntentionPoints::load(std::path::Path::new("/nonexistent/ip.json")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/ip.json"), "{e}");
 }
+
+/// Unknown keys, wrong types and missing fields are errors naming the file and the key; only
+/// `per_vehicle_command` may be left out (MTR's per-type sets).
+#[test]
+fn intention_point_keys_are_checked() {
+    let good = serde_json::to_value(IntentionPoints::synthetic_default()).unwrap();
+    let err = |v: &serde_json::Value| {
+        IntentionPoints::from_json(&v.to_string(), "ip.json")
+            .expect_err("a bad file must not load")
+            .to_string()
+    };
+
+    // A misspelt optional key would otherwise leave the command sets silently empty.
+    let mut typo = good.clone();
+    let sets = typo
+        .as_object_mut()
+        .unwrap()
+        .remove("per_vehicle_command")
+        .unwrap();
+    typo["per_vehicle_commands"] = sets;
+    let msg = err(&typo);
+    assert!(
+        msg.starts_with("ip.json:") && msg.contains("per_vehicle_commands"),
+        "{msg}"
+    );
+
+    let mut wrong = good.clone();
+    wrong["per_type"]["TYPE_CYCLIST"][3] = serde_json::json!([1.0, "2"]);
+    let msg = err(&wrong);
+    assert!(msg.contains("per_type.TYPE_CYCLIST[3][1]"), "{msg}");
+
+    let mut no_k = good.clone();
+    no_k.as_object_mut().unwrap().remove("k");
+    let msg = err(&no_k);
+    assert!(msg.contains("missing field `k`"), "{msg}");
+
+    let mut per_type_only = good.clone();
+    per_type_only
+        .as_object_mut()
+        .unwrap()
+        .remove("per_vehicle_command");
+    let ip = IntentionPoints::from_json(&per_type_only.to_string(), "mtr.json").unwrap();
+    assert!(ip.per_vehicle_command.is_empty() && ip.per_type.len() == 3);
+}

@@ -56,13 +56,9 @@ pub struct Args {
     pub backend: String,
 }
 
-/// A config by name or from a JSON file.
+/// A config by name or from a JSON file (strict: unknown keys are errors).
 pub fn config(name: &str) -> Result<MtrConfig, Box<dyn Error>> {
-    if let Some(c) = MtrConfig::named(name) {
-        return Ok(c);
-    }
-    let s = std::fs::read_to_string(name).map_err(|e| format!("--config {name}: {e}"))?;
-    Ok(serde_json::from_str(&s).map_err(|e| format!("--config {name}: {e}"))?)
+    Ok(MtrConfig::named_or_file(name).map_err(|e| format!("--config: {e}"))?)
 }
 
 /// The model of `--weights` (file + config, or checkpoint directory).

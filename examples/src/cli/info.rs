@@ -20,14 +20,7 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     if args.model != "mtr" {
         return Err(format!("--model {}: unknown model (known: mtr)", args.model).into());
     }
-    let cfg = match MtrConfig::named(&args.config) {
-        Some(c) => c,
-        None => {
-            let s = std::fs::read_to_string(&args.config)
-                .map_err(|e| format!("--config {}: {e}", args.config))?;
-            serde_json::from_str(&s).map_err(|e| format!("--config {}: {e}", args.config))?
-        }
-    };
+    let cfg = MtrConfig::named_or_file(&args.config).map_err(|e| format!("--config: {e}"))?;
     println!(
         "{}",
         serde_json::json!({"model": "mtr", "config": cfg.name, "params": cfg.num_params()})

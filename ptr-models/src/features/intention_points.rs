@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use ptr_core::record::{parse_config, RecordError};
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::ObjectType;
@@ -102,6 +103,9 @@ pub enum IntentionPointsError {
         path: String,
         source: serde_json::Error,
     },
+    /// Not JSON, or not this struct (the error names the key).
+    #[error(transparent)]
+    Parse(#[from] RecordError),
     #[error("{path}: set {set} has {got} points, expected k = {k}")]
     Size {
         path: String,
@@ -111,8 +115,11 @@ pub enum IntentionPointsError {
     },
 }
 
-/// Intention point sets (`[x, y]` in the agent frame, x forward).
+/// Intention point sets (`[x, y]` in the agent frame, x forward). Read strictly (`from_json`):
+/// unknown keys are errors; only `per_vehicle_command` may be absent (MTR's per-type sets, e.g.
+/// exported from its `cluster_64_center_dict.pkl`, have none).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct IntentionPoints {
     pub k: usize,
     /// Keyed by `TYPE_VEHICLE`, `TYPE_PEDESTRIAN`, `TYPE_CYCLIST`.
@@ -156,10 +163,7 @@ impl IntentionPoints {
 
     /// Parses and checks that every set has `k` points.
     pub fn from_json(s: &str, origin: &str) -> Result<Self, IntentionPointsError> {
-        let ip: Self = serde_json::from_str(s).map_err(|source| IntentionPointsError::Json {
-            path: origin.into(),
-            source,
-        })?;
+        let ip: Self = parse_config(s, Path::new(origin))?;
         for (name, v) in ip.per_type.iter().chain(&ip.per_vehicle_command) {
             if v.len() != ip.k {
                 return Err(IntentionPointsError::Size {

@@ -10,11 +10,14 @@ use std::path::{Path, PathBuf};
 
 use ptr_core::nn::Module;
 use ptr_core::prelude::*;
-use ptr_core::record::{load_module, save_module, write_atomic};
+use ptr_core::record::{load_module, parse_config, save_module, write_atomic};
 use serde::{Deserialize, Serialize};
 
-/// Where a run stands; with the seed it determines every later batch and dropout mask.
+/// Where a run stands; with the seed it determines every later batch and dropout mask. Read back
+/// strictly (`trainer.json`: unknown keys are errors); only `evaluated_epochs` may be absent
+/// (checkpoints written before it existed had evaluated none).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrainerState {
     pub epoch: u64,
     /// Batches of `epoch` already trained.
@@ -157,7 +160,48 @@ pub fn load_checkpoint<B: AutodiffBackend, M: Module<B>>(
     let optim = AdamW::load(ckpt.join("optim.safetensors"), device)?;
     let p = ckpt.join("trainer.json");
     let s = std::fs::read_to_string(&p).map_err(io(&p))?;
-    let state =
-        serde_json::from_str(&s).map_err(|source| CheckpointError::Json { path: p, source })?;
+    let state = parse_config(&s, &p)?;
     Ok((optim, state))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(v: &serde_json::Value) -> Result<TrainerState, RecordError> {
+        parse_config(&v.to_string(), Path::new("ckpt-000000012/trainer.json"))
+    }
+
+    #[test]
+    fn trainer_state_is_read_strictly() {
+        let mut st = TrainerState::new(5);
+        st.step = 12;
+        st.evaluated_epochs = vec![0];
+        let good = serde_json::to_value(&st).unwrap();
+        assert_eq!(parse(&good).unwrap(), st);
+        // Written before `evaluated_epochs` existed: none evaluated.
+        let mut old = good.clone();
+        old.as_object_mut().unwrap().remove("evaluated_epochs");
+        assert!(parse(&old).unwrap().evaluated_epochs.is_empty());
+
+        let mut typo = good.clone();
+        typo["batch_in_epoc"] = typo
+            .as_object_mut()
+            .unwrap()
+            .remove("batch_in_epoch")
+            .unwrap();
+        let msg = parse(&typo).unwrap_err().to_string();
+        assert!(
+            msg.contains("trainer.json") && msg.contains("batch_in_epoc"),
+            "{msg}"
+        );
+        let mut wrong = good.clone();
+        wrong["step"] = serde_json::json!(-3);
+        let msg = parse(&wrong).unwrap_err().to_string();
+        assert!(msg.contains("config key `step`"), "{msg}");
+        let mut missing = good;
+        missing.as_object_mut().unwrap().remove("seed");
+        let msg = parse(&missing).unwrap_err().to_string();
+        assert!(msg.contains("missing field `seed`"), "{msg}");
+    }
 }

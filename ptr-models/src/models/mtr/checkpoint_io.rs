@@ -90,8 +90,8 @@ pub fn import_official_checkpoint<B: AutodiffBackend>(
 }
 
 /// An MTR model from a checkpoint directory (a run directory, its `checkpoints/`, or one
-/// `ckpt-*`): the newest checkpoint's config and weights (strict) and the run's intention points
-/// (`intention` overrides them).
+/// `ckpt-*`): the newest checkpoint's config (strict, `MtrConfig::load`) and weights (strict keys
+/// and shapes, finite values) and the run's intention points (`intention` overrides them).
 pub fn load_mtr_checkpoint<B: Backend>(
     dir: &Path,
     intention: Option<&IntentionPoints>,
@@ -102,15 +102,7 @@ pub fn load_mtr_checkpoint<B: Backend>(
         dir.to_path_buf()
     };
     let ckpt = latest_checkpoint(&base)?;
-    let cfg_path = ckpt.join("config.json");
-    let s = std::fs::read_to_string(&cfg_path).map_err(|source| MtrCheckpointError::Io {
-        path: cfg_path.clone(),
-        source,
-    })?;
-    let config: MtrConfig = serde_json::from_str(&s).map_err(|e| MtrCheckpointError::Config {
-        path: cfg_path.clone(),
-        msg: e.to_string(),
-    })?;
+    let config = MtrConfig::load(&ckpt.join("config.json"))?;
     let (points, ip_path) = match intention {
         Some(p) => (p.clone(), PathBuf::from("--intention-points")),
         None => {

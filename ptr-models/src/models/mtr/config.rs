@@ -1,12 +1,22 @@
 //! MTR's model configuration (`reference/mtr.md` sections 2-3: `CONTEXT_ENCODER` and
 //! `MOTION_DECODER` of `mtr+100_percent_data.yaml`), with the paper's full setting and smaller named
 //! settings that train on a CPU. Serde struct; `MtrConfig::named("full" | "small" | "tiny")`.
+//!
+//! Read back from JSON (`MtrConfig::load`: a `--config FILE`, a checkpoint's `config.json`) strictly:
+//! every struct denies unknown keys, so a misspelt key is an error naming the file and the key, and
+//! every field is required except two a user may leave out on purpose: the whole `loss` block (loss
+//! weights are training settings: `forward`, `info` and older checkpoints do without; MTR's weights
+//! apply) and `loss.official_cls_sum` (added after the other loss weights; `false`).
 
+use std::path::Path;
+
+use ptr_core::record::{load_config, RecordError};
 use serde::{Deserialize, Serialize};
 
 use crate::layers::DecoderLayerConfig;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MtrEncoderConfig {
     /// Per-step agent features without the mask channel (29 for 11 history steps).
     pub num_input_attr_agent: usize,
@@ -24,6 +34,7 @@ pub struct MtrEncoderConfig {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MtrDecoderConfig {
     pub d_model: usize,
     pub map_d_model: usize,
@@ -44,6 +55,7 @@ pub struct MtrDecoderConfig {
 /// Loss weights (`LOSS_WEIGHTS`: cls 1.0, reg 1.0, vel 0.5) and how the classification term is
 /// reduced over center agents.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MtrLossConfig {
     pub cls: f64,
     pub reg: f64,
@@ -70,6 +82,7 @@ impl Default for MtrLossConfig {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MtrConfig {
     pub name: String,
     pub encoder: MtrEncoderConfig,
@@ -182,6 +195,19 @@ impl MtrConfig {
         c
     }
 
+    /// A config read from a JSON file (strict, see the module doc).
+    pub fn load(path: &Path) -> Result<Self, RecordError> {
+        load_config(path)
+    }
+
+    /// The named setting `s` (`named`), or else the JSON file at path `s` (`load`).
+    pub fn named_or_file(s: &str) -> Result<Self, RecordError> {
+        match Self::named(s) {
+            Some(c) => Ok(c),
+            None => Self::load(Path::new(s)),
+        }
+    }
+
     /// `full`, `official-small`, `small` or `tiny`.
     pub fn named(name: &str) -> Option<Self> {
         match name {
@@ -276,5 +302,97 @@ impl MtrConfig {
         let fusion = nl * mlp(2 * dd + dm, &[dd, dd], true);
         let heads = nl * (mlp(dd, &[dd, dd, t * 7], true) + mlp(dd, &[dd, dd, 1], true));
         enc + in_proj + dense + intention + layers + map_q + fusion + heads
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::{json, Value};
+
+    /// Writes `v` to a fresh file and loads it as an `MtrConfig`.
+    fn load_value(name: &str, v: &Value) -> Result<MtrConfig, RecordError> {
+        let dir = std::env::temp_dir().join(format!("ptr-mtr-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, v.to_string()).unwrap();
+        MtrConfig::load(&path)
+    }
+
+    /// The error of loading `v`, which must name the file and `key`.
+    fn key_error(name: &str, v: &Value, key: &str) -> String {
+        let e = load_value(name, v).expect_err("a bad config must not load");
+        let msg = e.to_string();
+        assert!(matches!(e, RecordError::Config { .. }), "{msg}");
+        assert!(msg.contains(name) && msg.contains(key), "{msg}");
+        msg
+    }
+
+    #[test]
+    fn every_named_config_round_trips_through_a_file() {
+        for name in ["full", "official-small", "small", "tiny"] {
+            let c = MtrConfig::named(name).unwrap();
+            let back = load_value(&format!("{name}.json"), &serde_json::to_value(&c).unwrap());
+            assert_eq!(back.unwrap(), c, "{name}");
+        }
+    }
+
+    #[test]
+    fn misspelt_key_is_an_error_naming_file_and_key() {
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        let enc = v["encoder"].as_object_mut().unwrap();
+        let heads = enc.remove("num_attn_head").unwrap();
+        enc.insert("num_atn_head".into(), heads);
+        key_error("typo.json", &v, "num_atn_head");
+        // A misspelt optional key is caught too (it would otherwise silently default).
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["loss"]["oficial_cls_sum"] = json!(true);
+        key_error("typo_optional.json", &v, "oficial_cls_sum");
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["losses"] = json!({});
+        key_error("typo_top.json", &v, "losses");
+    }
+
+    #[test]
+    fn wrong_type_names_the_key_path() {
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["decoder"]["num_motion_modes"] = json!("6");
+        let msg = key_error("type.json", &v, "decoder.num_motion_modes");
+        assert!(msg.contains("invalid type"), "{msg}");
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["decoder"]["center_offset_of_map"] = json!([30.0]);
+        key_error("type2.json", &v, "decoder.center_offset_of_map");
+    }
+
+    #[test]
+    fn missing_required_field_is_an_error() {
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["encoder"].as_object_mut().unwrap().remove("d_model");
+        let msg = key_error("missing.json", &v, "encoder");
+        assert!(msg.contains("missing field `d_model`"), "{msg}");
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["loss"].as_object_mut().unwrap().remove("cls");
+        key_error("missing_cls.json", &v, "missing field `cls`");
+    }
+
+    #[test]
+    fn loss_block_and_official_cls_sum_may_be_left_out() {
+        let mut v = serde_json::to_value(MtrConfig::official_small()).unwrap();
+        v.as_object_mut().unwrap().remove("loss");
+        let c = load_value("no_loss.json", &v).unwrap();
+        assert_eq!(c.loss, MtrLossConfig::default());
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["loss"]
+            .as_object_mut()
+            .unwrap()
+            .remove("official_cls_sum");
+        assert!(!load_value("no_sum.json", &v).unwrap().loss.official_cls_sum);
+    }
+
+    #[test]
+    fn named_or_file() {
+        assert_eq!(MtrConfig::named_or_file("tiny").unwrap(), MtrConfig::tiny());
+        let e = MtrConfig::named_or_file("/nonexistent/cfg.json").unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/cfg.json"), "{e}");
     }
 }
