@@ -1,6 +1,6 @@
 //! Scenarios: the in-memory types, WOMD TFRecord/protobuf IO and the synthetic world.
 //!
-//! - `types`: the plain Scenario types and their helpers (lookups, `validate`).
+//! - `types`: the plain Scenario types and their lookups; `validate`: `Scenario::validate`.
 //! - `proto`: prost messages of scenario.proto / map.proto and conversions.
 //! - `tfrecord`: TFRecord framing with masked CRC32C, gzip detection.
 //! - `reader`: streaming file reader, glob reader with shuffle buffer, skip-bad mode, writer.
@@ -18,6 +18,7 @@ pub mod summary;
 pub mod synth;
 pub mod tfrecord;
 pub mod types;
+pub mod validate;
 
 pub use error::{CrcPart, RecordLoc, ScenarioError};
 pub use reader::{

@@ -245,7 +245,7 @@ pub struct Scenario {
 }
 
 // ---------------------------------------------------------------------------------------------------
-// Helpers (additive): lookups and structural validation.
+// Helpers (additive): lookups. Structural validation: `validate.rs`.
 
 impl MapFeature {
     /// The lane data, when this feature is a lane.
@@ -358,77 +358,5 @@ impl Scenario {
             let i = usize::try_from(r.track_index).ok()?;
             self.tracks.get(i).map(|t| (i, t, r.difficulty))
         })
-    }
-
-    /// Structural checks that models and metrics rely on; the error names the field, e.g.
-    /// `tracks[3] (id 17): 90 states, expected 91`. Checks: every track has one state per timestamp,
-    /// dynamic map states are absent or one per timestamp, `current_time_index`, `sdc_track_index` and
-    /// `tracks_to_predict` are in range, timestamps and valid states are finite, track ids unique.
-    /// Map references (lane ids) are not checked: real files contain dangling ones.
-    pub fn validate(&self) -> Result<(), String> {
-        let n = self.timestamps_seconds.len();
-        if let Some(i) = self.timestamps_seconds.iter().position(|t| !t.is_finite()) {
-            return Err(format!("timestamps_seconds[{i}] is not finite"));
-        }
-        if n > 0 && !(0..n as i64).contains(&(self.current_time_index as i64)) {
-            return Err(format!(
-                "current_time_index {} out of range for {n} timestamps",
-                self.current_time_index
-            ));
-        }
-        let mut ids = std::collections::HashSet::with_capacity(self.tracks.len());
-        for (ti, t) in self.tracks.iter().enumerate() {
-            if t.states.len() != n {
-                return Err(format!(
-                    "tracks[{ti}] (id {}): {} states, expected {n}",
-                    t.id,
-                    t.states.len()
-                ));
-            }
-            if !ids.insert(t.id) {
-                return Err(format!("tracks[{ti}]: duplicate track id {}", t.id));
-            }
-            for (si, s) in t.states.iter().enumerate() {
-                if s.valid {
-                    let finite = s.center_x.is_finite()
-                        && s.center_y.is_finite()
-                        && s.center_z.is_finite()
-                        && s.heading.is_finite()
-                        && s.velocity_x.is_finite()
-                        && s.velocity_y.is_finite()
-                        && s.length.is_finite()
-                        && s.width.is_finite()
-                        && s.height.is_finite();
-                    if !finite {
-                        return Err(format!("tracks[{ti}] (id {}).states[{si}]: valid state with a non-finite value", t.id));
-                    }
-                }
-            }
-        }
-        let d = self.dynamic_map_states.len();
-        if d != 0 && d != n {
-            return Err(format!(
-                "dynamic_map_states: {d} entries, expected {n} (one per timestamp) or none"
-            ));
-        }
-        if !self.tracks.is_empty()
-            && !(0..self.tracks.len() as i64).contains(&(self.sdc_track_index as i64))
-        {
-            return Err(format!(
-                "sdc_track_index {} out of range for {} tracks",
-                self.sdc_track_index,
-                self.tracks.len()
-            ));
-        }
-        for (i, r) in self.tracks_to_predict.iter().enumerate() {
-            if !(0..self.tracks.len() as i64).contains(&(r.track_index as i64)) {
-                return Err(format!(
-                    "tracks_to_predict[{i}].track_index {} out of range for {} tracks",
-                    r.track_index,
-                    self.tracks.len()
-                ));
-            }
-        }
-        Ok(())
     }
 }
