@@ -7,10 +7,54 @@
 //! The backward recomputes each block's weights from q and k (as FlashAttention does) and uses
 //! `ds = p * (dp - rowsum(p * dp))` with `dp = g v^T`; then `dq = scale ds k`,
 //! `dk = scale ds^T q`, `dv = p^T g`, accumulating dk and dv over the query blocks of a head.
+//! Each call records how many query blocks every head ran (`take_last_attention_blocks`), so tests can
+//! prove that a case exercises that accumulation.
 
 use crate::element::CpuFloat;
 use crate::simd;
 use rayon::prelude::*;
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// What one fused attention call ran: the pass, the (batch, head) pairs and the fewest query
+/// blocks any of them ran (0 when the call had nothing to compute).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AttentionBlocks {
+    pub backward: bool,
+    pub heads: usize,
+    pub min_blocks_per_head: usize,
+}
+
+thread_local! {
+    /// The record of the last fused call made from this thread.
+    static LAST_RUN: Cell<Option<AttentionBlocks>> = const { Cell::new(None) };
+}
+
+/// Takes the record of the last fused attention forward or backward called from this thread
+/// (`None` when none ran since the last take, e.g. when the backend fell back to the composite).
+pub fn take_last_attention_blocks() -> Option<AttentionBlocks> {
+    LAST_RUN.take()
+}
+
+/// Counts the query blocks each head runs, from any thread, and records the call when done.
+struct BlockCount(Vec<AtomicUsize>);
+
+impl BlockCount {
+    fn new(heads: usize) -> Self {
+        BlockCount((0..heads).map(|_| AtomicUsize::new(0)).collect())
+    }
+    fn hit(&self, head: usize) {
+        self.0[head].fetch_add(1, Ordering::Relaxed);
+    }
+    fn record(self, backward: bool) {
+        let min = self.0.iter().map(|c| c.load(Ordering::Relaxed)).min();
+        LAST_RUN.set(Some(AttentionBlocks {
+            backward,
+            heads: self.0.len(),
+            min_blocks_per_head: min.unwrap_or(0),
+        }));
+    }
+}
 
 /// Shapes and masks of one attention call. `q [b, h, nq, d]`, `k [b, h, nk, d]`,
 /// `v [b, h, nk, dv]`, all contiguous.
@@ -57,10 +101,9 @@ impl<E: CpuFloat> Attn<'_, E> {
         let (nq, nk, dv) = (self.nq, self.nk, self.dv);
         let bh_n = self.b * self.h;
         let mut out = crate::alloc::filled(bh_n * nq * dv, E::zero());
-        if out.is_empty() {
-            return out;
-        }
-        if nk == 0 {
+        let count = BlockCount::new(bh_n);
+        if out.is_empty() || nk == 0 {
+            count.record(false);
             return out;
         }
         let br = block_rows(nq, nk);
@@ -81,6 +124,7 @@ impl<E: CpuFloat> Attn<'_, E> {
             |s, (bh, r0, ob)| {
                 let rows = ob.len() / dv;
                 let s = &mut s[..rows * nk];
+                count.hit(bh);
                 self.weights(bh, r0, rows, s);
                 let v = &self.v[bh * nk * dv..(bh + 1) * nk * dv];
                 E::gemm_seq(
@@ -100,6 +144,7 @@ impl<E: CpuFloat> Attn<'_, E> {
                 );
             },
         );
+        count.record(false);
         out
     }
 
@@ -110,7 +155,9 @@ impl<E: CpuFloat> Attn<'_, E> {
         let mut dq = crate::alloc::filled(bh_n * nq * d, E::zero());
         let mut dk = crate::alloc::filled(bh_n * nk * d, E::zero());
         let mut dvv = crate::alloc::filled(bh_n * nk * dv, E::zero());
+        let count = BlockCount::new(bh_n);
         if bh_n == 0 || nq == 0 || nk == 0 {
+            count.record(true);
             return (dq, dk, dvv);
         }
         let br = block_rows(nq, nk);
@@ -176,9 +223,11 @@ impl<E: CpuFloat> Attn<'_, E> {
                             dkh, d, dp, nk, true, qb, d, false, nk, d, rows, self.scale, !first,
                         );
                         r0 += rows;
+                        count.hit(bh);
                     }
                 },
             );
+        count.record(true);
         (dq, dk, dvv)
     }
 }

@@ -262,7 +262,24 @@ macro_rules! gemm_methods {
     };
 }
 
-/// f32 GEMM: the crate's AVX-512 kernel where the CPU has it, else faer.
+/// Which f32 GEMM runs: the crate's AVX-512 `sgemm` where the CPU has it, faer elsewhere.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum F32Gemm {
+    Sgemm,
+    Faer,
+}
+
+/// The f32 GEMM path of this CPU (`CpuFloat::gemm` / `gemm_seq` for f32).
+#[inline]
+pub fn f32_gemm_path() -> F32Gemm {
+    if sgemm::available() {
+        F32Gemm::Sgemm
+    } else {
+        F32Gemm::Faer
+    }
+}
+
+/// f32 GEMM on this CPU's path.
 fn gemm_f32(
     dst: &mut [MaybeUninit<f32>],
     a: &[f32],
@@ -274,9 +291,24 @@ fn gemm_f32(
     tb: bool,
     par: bool,
 ) {
-    if !sgemm::available() {
-        return faer_gemm_f32(dst, a, b, m, n, k, ta, tb, par);
+    match f32_gemm_path() {
+        F32Gemm::Sgemm => sgemm_gemm_f32(dst, a, b, m, n, k, ta, tb, par),
+        F32Gemm::Faer => faer_gemm_f32(dst, a, b, m, n, k, ta, tb, par),
     }
+}
+
+/// `CpuFloat::gemm` on the AVX-512 kernel (which the CPU must have).
+fn sgemm_gemm_f32(
+    dst: &mut [MaybeUninit<f32>],
+    a: &[f32],
+    b: &[f32],
+    m: usize,
+    n: usize,
+    k: usize,
+    ta: bool,
+    tb: bool,
+    par: bool,
+) {
     let parts = if par {
         gemm_parts(m, n, k, rayon::current_num_threads())
     } else {
@@ -295,7 +327,7 @@ fn gemm_f32(
     sgemm::sgemm_write(m, n, k, a, b, dst, parts);
 }
 
-/// Sequential strided f32 GEMM: the AVX-512 kernel where present, else faer.
+/// Sequential strided f32 GEMM on this CPU's path.
 fn gemm_seq_f32(
     dst: &mut [f32],
     ldc: usize,
@@ -311,9 +343,28 @@ fn gemm_seq_f32(
     alpha: f32,
     acc: bool,
 ) {
-    if !sgemm::available() {
-        return faer_gemm_seq_f32(dst, ldc, a, lda, ta, b, ldb, tb, m, n, k, alpha, acc);
+    match f32_gemm_path() {
+        F32Gemm::Sgemm => sgemm_gemm_seq_f32(dst, ldc, a, lda, ta, b, ldb, tb, m, n, k, alpha, acc),
+        F32Gemm::Faer => faer_gemm_seq_f32(dst, ldc, a, lda, ta, b, ldb, tb, m, n, k, alpha, acc),
     }
+}
+
+/// `CpuFloat::gemm_seq` on the AVX-512 kernel (which the CPU must have).
+fn sgemm_gemm_seq_f32(
+    dst: &mut [f32],
+    ldc: usize,
+    a: &[f32],
+    lda: usize,
+    ta: bool,
+    b: &[f32],
+    ldb: usize,
+    tb: bool,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f32,
+    acc: bool,
+) {
     let a = sgemm::Operand {
         data: a,
         ld: lda,
@@ -391,69 +442,116 @@ pub fn exp_f32(x: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
-    use super::exp_f32;
+    use super::*;
 
-    /// The f32 GEMM paths (AVX-512 kernel here, faer elsewhere) agree: both are run on this CPU,
-    /// so the faer fallback of CPUs without AVX-512 stays tested. Tolerance: f32 sums of `k`
-    /// products of magnitude <= 0.25 in different orders differ by well under `k * 2^-22`.
+    /// Every f32 GEMM path this CPU has against an f64 triple loop, whole-matrix (serial and
+    /// split over the pool) and sequential strided with `alpha` and accumulation: faer (the path
+    /// of CPUs without AVX-512) always, the crate's AVX-512 sgemm where present (else skipped
+    /// with the reason, or failed under `PTR_REQUIRE_AVX512=1`), and the dispatching
+    /// `gemm_f32` / `gemm_seq_f32`, whose path is printed. Inputs in [-0.5, 0.5); tolerance
+    /// `1e-6 (k + 1)`: f32 rounding of `k` products and partial sums of random sign stays under
+    /// ~`2^-24 k^1.5 / 16` (4e-5 at k 513), while one wrong or missing product errs by ~0.1.
     #[test]
-    fn f32_gemm_paths_agree() {
-        use std::mem::MaybeUninit;
+    fn f32_gemm_paths_match_f64_reference() {
+        let test = "f32_gemm_paths_match_f64_reference";
+        let path = f32_gemm_path();
+        assert_eq!(path == F32Gemm::Sgemm, crate::sgemm::available());
+        println!("{test}: this CPU's f32 GEMM path is {path:?}");
+        check_gemm_path("faer", faer_gemm_f32, faer_gemm_seq_f32);
+        if crate::avx512_gate::runs(test, "the AVX-512 sgemm", crate::sgemm::available()) {
+            check_gemm_path("sgemm", sgemm_gemm_f32, sgemm_gemm_seq_f32);
+        }
+        check_gemm_path(&format!("dispatch ({path:?})"), gemm_f32, gemm_seq_f32);
+    }
+
+    type Gemm = fn(&mut [MaybeUninit<f32>], &[f32], &[f32], usize, usize, usize, bool, bool, bool);
+    type GemmSeq = fn(
+        &mut [f32],
+        usize,
+        &[f32],
+        usize,
+        bool,
+        &[f32],
+        usize,
+        bool,
+        usize,
+        usize,
+        usize,
+        f32,
+        bool,
+    );
+
+    /// `op(a) @ op(b)` in f64: `a` stored `[m, k]` (`[k, m]` when `ta`) with rows `lda` apart.
+    fn reference(
+        a: &[f32],
+        lda: usize,
+        ta: bool,
+        b: &[f32],
+        ldb: usize,
+        tb: bool,
+        (m, n, k): (usize, usize, usize),
+    ) -> Vec<f64> {
+        let at = |i: usize, p: usize| if ta { a[p * lda + i] } else { a[i * lda + p] } as f64;
+        let bt = |p: usize, j: usize| if tb { b[j * ldb + p] } else { b[p * ldb + j] } as f64;
+        (0..m * n)
+            .map(|ij| (0..k).map(|p| at(ij / n, p) * bt(p, ij % n)).sum())
+            .collect()
+    }
+
+    fn check_gemm_path(name: &str, gemm: Gemm, seq: GemmSeq) {
         let mut seed = 7u32;
         let mut rnd = || {
             seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
         };
-        for &(m, n, k) in &[(1, 1, 1), (37, 70, 300), (130, 33, 65), (300, 260, 40)] {
+        for &(m, n, k) in &[
+            (1, 1, 1),
+            (37, 70, 300),
+            (130, 33, 65),
+            (300, 260, 40),
+            (13, 35, 513),
+        ] {
+            let tol = 1e-6 * (k as f64 + 1.0);
             for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
                 let a: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
                 let b: Vec<f32> = (0..k * n).map(|_| rnd()).collect();
-                let run = |f: fn(
-                    &mut [MaybeUninit<f32>],
-                    &[f32],
-                    &[f32],
-                    usize,
-                    usize,
-                    usize,
-                    bool,
-                    bool,
-                    bool,
-                )| {
+                let (lda, ldb) = (if ta { m } else { k }, if tb { k } else { n });
+                let want = reference(&a, lda, ta, &b, ldb, tb, (m, n, k));
+                for par in [false, true] {
                     let mut c = vec![MaybeUninit::uninit(); m * n];
-                    f(&mut c, &a, &b, m, n, k, ta, tb, true);
-                    c.into_iter()
-                        .map(|v| unsafe { v.assume_init() })
-                        .collect::<Vec<f32>>()
-                };
-                let (ours, faer) = (run(super::gemm_f32), run(super::faer_gemm_f32));
-                let tol = k as f32 * 2f32.powi(-22);
-                for (i, (x, y)) in ours.iter().zip(&faer).enumerate() {
-                    assert!(
-                        (x - y).abs() <= tol,
-                        "m{m} n{n} k{k} ta{ta} tb{tb} [{i}]: {x} vs {y}"
-                    );
+                    gemm(&mut c, &a, &b, m, n, k, ta, tb, par);
+                    for (i, (v, w)) in c.iter().zip(&want).enumerate() {
+                        // SAFETY: the GEMM contract writes every element of `dst`.
+                        let v = unsafe { v.assume_init() } as f64;
+                        assert!(
+                            (v - w).abs() <= tol,
+                            "{name}: m{m} n{n} k{k} ta{ta} tb{tb} par{par} [{i}]: {v} vs {w}"
+                        );
+                    }
                 }
-                let (lda, ldb, ldc) = (
-                    if ta { m } else { k } + 3,
-                    if tb { k } else { n } + 2,
-                    n + 5,
-                );
+                // Strided operands and output, alpha 0.5, accumulating onto c0.
+                let (lda, ldb, ldc) = (lda + 3, ldb + 2, n + 5);
                 let a2: Vec<f32> = (0..(if ta { k } else { m }) * lda).map(|_| rnd()).collect();
                 let b2: Vec<f32> = (0..(if tb { n } else { k }) * ldb).map(|_| rnd()).collect();
                 let c0: Vec<f32> = (0..m * ldc).map(|_| rnd()).collect();
-                let (mut c1, mut c2) = (c0.clone(), c0.clone());
-                super::gemm_seq_f32(&mut c1, ldc, &a2, lda, ta, &b2, ldb, tb, m, n, k, 0.5, true);
-                super::faer_gemm_seq_f32(
-                    &mut c2, ldc, &a2, lda, ta, &b2, ldb, tb, m, n, k, 0.5, true,
-                );
-                for (i, (x, y)) in c1.iter().zip(&c2).enumerate() {
+                let want = reference(&a2, lda, ta, &b2, ldb, tb, (m, n, k));
+                let mut c = c0.clone();
+                seq(&mut c, ldc, &a2, lda, ta, &b2, ldb, tb, m, n, k, 0.5, true);
+                for (i, (&v, &v0)) in c.iter().zip(&c0).enumerate() {
+                    let (r, j) = (i / ldc, i % ldc);
+                    let w = if j < n {
+                        v0 as f64 + 0.5 * want[r * n + j]
+                    } else {
+                        v0 as f64
+                    };
                     assert!(
-                        (x - y).abs() <= tol,
-                        "seq m{m} n{n} k{k} ta{ta} tb{tb} [{i}]: {x} vs {y}"
+                        (v as f64 - w).abs() <= tol,
+                        "{name} seq: m{m} n{n} k{k} ta{ta} tb{tb} C[{r},{j}]: {v} vs {w}"
                     );
                 }
             }
         }
+        println!("f32 GEMM path {name}: matches the f64 reference");
     }
 
     #[test]

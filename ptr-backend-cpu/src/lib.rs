@@ -5,6 +5,8 @@
 
 mod alloc;
 mod attention;
+#[cfg(test)]
+mod avx512_gate;
 mod backend;
 mod element;
 mod elementwise;
@@ -21,6 +23,7 @@ mod strided;
 mod team;
 mod tensor;
 
+pub use attention::{take_last_attention_blocks, AttentionBlocks};
 pub use backend::{CpuBackend, CpuDevice};
 pub use element::CpuFloat;
 pub use tensor::CpuTensor;

@@ -3,6 +3,9 @@
 //! compiled with AVX-512 or AVX2+FMA when the CPU has them, so the same loops are vectorised
 //! 16 or 8 lanes wide. The compiler clears the upper vector state (`vzeroupper`) when such a
 //! wrapper returns, so the baseline code after it pays no transition penalty.
+//!
+//! Unit tests can force a level for every thread and count the calls each wrapper received
+//! (`forced`), so every level the CPU supports is tested, not only the one `detected` picks.
 
 /// Which instruction set the running CPU offers for the wrappers.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -12,9 +15,31 @@ pub enum Level {
     Baseline,
 }
 
-/// The best level the CPU supports (the feature checks are cached by std).
+#[cfg(test)]
+impl Level {
+    /// Whether the running CPU can execute this level's wrapper.
+    pub fn supported(self) -> bool {
+        match self {
+            Level::Baseline => true,
+            Level::Avx2 => detected() != Level::Baseline,
+            Level::Avx512 => detected() == Level::Avx512,
+        }
+    }
+}
+
+/// The level `dispatch!` runs: the detected one (in unit tests, the forced one if any).
 #[inline]
 pub fn level() -> Level {
+    #[cfg(test)]
+    if let Some(l) = forced::get() {
+        return l;
+    }
+    detected()
+}
+
+/// The best level the CPU supports (the feature checks are cached by std).
+#[inline]
+pub fn detected() -> Level {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::is_x86_feature_detected as has;
@@ -44,7 +69,10 @@ macro_rules! dispatch {
             unsafe fn wide256<R>(f: impl FnOnce() -> R) -> R {
                 f()
             }
-            match $crate::simd::level() {
+            let level = $crate::simd::level();
+            #[cfg(test)]
+            $crate::simd::forced::count(level);
+            match level {
                 // SAFETY: the CPU supports the wrapper's features (checked by `level`).
                 $crate::simd::Level::Avx512 => unsafe { wide512(|| $f($($arg),*)) },
                 // SAFETY: as above.
@@ -59,3 +87,58 @@ macro_rules! dispatch {
     }};
 }
 pub(crate) use dispatch;
+
+/// Unit-test control of `dispatch!`: a level forced for every thread (so rayon workers follow)
+/// and the number of calls each level received.
+#[cfg(test)]
+pub mod forced {
+    use super::Level;
+    use std::sync::atomic::{AtomicU8, AtomicUsize, Ordering};
+    use std::sync::Mutex;
+
+    const LEVELS: [Level; 3] = [Level::Avx512, Level::Avx2, Level::Baseline];
+    /// 0: none forced, else 1 + the index in `LEVELS`.
+    static FORCED: AtomicU8 = AtomicU8::new(0);
+    static CALLS: [AtomicUsize; 3] = [const { AtomicUsize::new(0) }; 3];
+    /// One forcing test at a time.
+    static LOCK: Mutex<()> = Mutex::new(());
+
+    fn index(l: Level) -> usize {
+        LEVELS.iter().position(|&x| x == l).unwrap()
+    }
+
+    pub fn get() -> Option<Level> {
+        match FORCED.load(Ordering::Relaxed) {
+            0 => None,
+            i => Some(LEVELS[i as usize - 1]),
+        }
+    }
+
+    pub fn count(l: Level) {
+        CALLS[index(l)].fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Dispatched calls that ran `l`'s wrapper so far (from any test).
+    pub fn calls(l: Level) -> usize {
+        CALLS[index(l)].load(Ordering::Relaxed)
+    }
+
+    /// Runs `f` with every `dispatch!` (on any thread) taking `level`, which the CPU must
+    /// support. Other tests running meanwhile take it too, which changes no result.
+    pub fn with_level<R>(level: Level, f: impl FnOnce() -> R) -> R {
+        assert!(level.supported(), "forcing {level:?}, which this CPU lacks");
+        let _lock = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        struct Reset;
+        impl Drop for Reset {
+            fn drop(&mut self) {
+                FORCED.store(0, Ordering::Relaxed);
+            }
+        }
+        let _reset = Reset;
+        FORCED.store(1 + index(level) as u8, Ordering::Relaxed);
+        f()
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,8 +1,15 @@
 //! The AVX-512 GEMM against a plain f64 triple loop over shapes that hit every edge: tile
 //! remainders in `m` and `n`, several `KC` and `NC` blocks, transposed operands, strided
-//! (`ld` > width) operands, `alpha` and accumulation.
+//! (`ld` > width) operands, `alpha` and accumulation. Without AVX-512 each test prints why it
+//! skips, or fails under `PTR_REQUIRE_AVX512=1` (`crate::avx512_gate`).
 
 use super::{available, sgemm, Operand};
+
+/// Whether `test` runs here (see `crate::avx512_gate::runs`).
+#[track_caller]
+fn runs(test: &str) -> bool {
+    crate::avx512_gate::runs(test, "the AVX-512 sgemm", available())
+}
 
 fn lcg(seed: &mut u64) -> f32 {
     *seed = seed
@@ -92,8 +99,7 @@ fn check_parts(
 
 #[test]
 fn sgemm_matches_reference_on_edge_shapes() {
-    if !available() {
-        eprintln!("skipped: no AVX-512 on this CPU");
+    if !runs("sgemm_matches_reference_on_edge_shapes") {
         return;
     }
     for &(m, n, k) in &[
@@ -115,7 +121,7 @@ fn sgemm_matches_reference_on_edge_shapes() {
 
 #[test]
 fn sgemm_k_zero_clears_or_keeps() {
-    if !available() {
+    if !runs("sgemm_k_zero_clears_or_keeps") {
         return;
     }
     let (a, b) = ([0f32; 0], [0f32; 0]);
@@ -133,7 +139,7 @@ fn sgemm_k_zero_clears_or_keeps() {
 
 #[test]
 fn sgemm_split_over_threads_matches_reference() {
-    if !available() {
+    if !runs("sgemm_split_over_threads_matches_reference") {
         return;
     }
     for parts in [2, 3, 4] {

@@ -864,6 +864,12 @@ fn attention_reference(
 }
 
 pub fn attention_check<B: Backend>(dev: &B::Device) {
+    attention_check_probed::<B>(dev, &|_| {});
+}
+
+/// [`attention_check`] with `after_fused(call)` run after each fused call of the multi-block case
+/// ([`attention_blocks_check`]), for a backend test to check what its kernel ran.
+pub fn attention_check_probed<B: Backend>(dev: &B::Device, after_fused: &dyn Fn(&str)) {
     let (b, h, nq, nk, d) = (2, 2, 3, 4, 5);
     let qh = rounded::<B>(&rnd(&[b, h, nq, d], 160, -1.0, 1.0));
     let kh = rounded::<B>(&rnd(&[b, h, nk, d], 161, -1.0, 1.0));
@@ -920,14 +926,17 @@ pub fn attention_check<B: Backend>(dev: &B::Device) {
         &c,
         attention(&q, &k, &v, Mask::KeyPadding(&kp2), None).primitive(),
     );
-    attention_backward_check::<B>(dev);
+    attention_blocks_check::<B>(dev, after_fused);
 }
 
 /// The backend's attention forward and backward against the composites, for every mask kind,
-/// at a size where a fused kernel splits the queries into several blocks (n_k = 1100) and with a
-/// fully padded batch entry.
-fn attention_backward_check<B: Backend>(dev: &B::Device) {
-    let (b, h, nq, nk, d, dv) = (2, 2, 70, 1100, 3, 2);
+/// with a fully padded batch entry, at a size where a fused kernel that tiles the queries splits
+/// them into several blocks (so the backward accumulates dk and dv across blocks): the CPU
+/// backend takes `131072 / n_k` = 119 query rows per block at n_k = 1100, i.e. 3 blocks of the
+/// 300 queries, the last one partial. `after_fused(call)` runs after each fused call, named
+/// `"forward (mask)"` / `"backward (mask)"`; the CPU tests assert there that >= 2 blocks ran.
+pub fn attention_blocks_check<B: Backend>(dev: &B::Device, after_fused: &dyn Fn(&str)) {
+    let (b, h, nq, nk, d, dv) = (2, 2, 300, 1100, 3, 2);
     let p = |shape: &[usize], seed| ten::<B, 4>(&rounded::<B>(&rnd(shape, seed, -1.0, 1.0)), dev);
     let (q, k, v) = (
         p(&[b, h, nq, d], 170),
@@ -959,6 +968,7 @@ fn attention_backward_check<B: Backend>(dev: &B::Device) {
     );
     for (name, m) in masks {
         let y = B::float_attention(qp.clone(), kp_.clone(), vp.clone(), m.clone(), 0.6);
+        after_fused(&format!("forward ({name})"));
         let yc = composite::attention::<B>(qp.clone(), kp_.clone(), vp.clone(), m.clone(), 0.6);
         close_prim::<B>(&format!("attention forward ({name})"), &y, &yc);
         let got = B::float_attention_backward(
@@ -969,6 +979,7 @@ fn attention_backward_check<B: Backend>(dev: &B::Device) {
             0.6,
             gp.clone(),
         );
+        after_fused(&format!("backward ({name})"));
         let want = composite::attention_backward::<B>(
             qp.clone(),
             kp_.clone(),
@@ -1021,26 +1032,37 @@ pub fn masked_max_and_knn<B: Backend>(dev: &B::Device) {
 }
 
 /// Defines one `#[test]` per conformance check for a backend type and a device expression.
+/// `fused_attention_probe = CLOSURE` (a `Fn(&str)`) is run after each fused call of the
+/// multi-block attention case (see [`attention_blocks_check`]).
 #[macro_export]
 macro_rules! backend_conformance_tests {
     ($backend:ty, $device:expr) => {
-        $crate::backend_conformance_tests!(@tests $backend, $device,
-            creation_and_io, unary_ops, binary_ops_broadcast, scalar_ops_and_clamp, compare_where_mask,
-            matmul_batched, layout_ops, reductions, indexing, sort_and_topk, casts_int_bool,
-            activations, softmax_family, layer_norm_check, attention_check, masked_max_and_knn,
-            gather_attention_check);
+        $crate::backend_conformance_tests!($backend, $device, fused_attention_probe = |_: &str| {});
     };
-    (@tests $backend:ty, $device:expr, $($name:ident),*) => {
+    ($backend:ty, $device:expr, fused_attention_probe = $probe:expr) => {
         mod backend_conformance {
             #[allow(unused_imports)]
             use super::*;
-            $(
-                #[test]
-                fn $name() {
-                    let device = $device;
-                    $crate::testing::conformance::$name::<$backend>(&device);
-                }
-            )*
+            $crate::backend_conformance_tests!(@tests $backend, $device,
+                creation_and_io, unary_ops, binary_ops_broadcast, scalar_ops_and_clamp,
+                compare_where_mask, matmul_batched, layout_ops, reductions, indexing, sort_and_topk,
+                casts_int_bool, activations, softmax_family, layer_norm_check, masked_max_and_knn,
+                gather_attention_check);
+
+            #[test]
+            fn attention_check() {
+                let device = $device;
+                $crate::testing::conformance::attention_check_probed::<$backend>(&device, &$probe);
+            }
         }
+    };
+    (@tests $backend:ty, $device:expr, $($name:ident),*) => {
+        $(
+            #[test]
+            fn $name() {
+                let device = $device;
+                $crate::testing::conformance::$name::<$backend>(&device);
+            }
+        )*
     };
 }
