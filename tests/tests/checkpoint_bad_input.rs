@@ -85,7 +85,7 @@ fn misspelt_config_and_trainer_keys_are_errors() {
     });
     let msg = load_mtr(&ckpt).map(|_| ()).unwrap_err().to_string();
     assert!(
-        msg.contains("config.json") && msg.contains("nms_dist_thres"),
+        msg.contains("config.json") && msg.contains("unknown field `nms_dist_thres`"),
         "{msg}"
     );
     edit_json(&ckpt.join("trainer.json"), |v| {
@@ -93,7 +93,7 @@ fn misspelt_config_and_trainer_keys_are_errors() {
     });
     let msg = load_train(&ckpt).unwrap_err();
     assert!(
-        msg.contains("trainer.json") && msg.contains("scene_seen"),
+        msg.contains("trainer.json") && msg.contains("unknown field `scene_seen`"),
         "{msg}"
     );
 }
@@ -191,5 +191,5 @@ fn optimiser_state_is_checked() {
         .map(|_| ())
         .unwrap_err()
         .to_string();
-    assert!(msg.contains("weight_decy"), "{msg}");
+    assert!(msg.contains("unknown field `weight_decy`"), "{msg}");
 }

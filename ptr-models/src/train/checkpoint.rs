@@ -184,15 +184,12 @@ mod tests {
         old.as_object_mut().unwrap().remove("evaluated_epochs");
         assert!(parse(&old).unwrap().evaluated_epochs.is_empty());
 
+        // A misspelt optional key beside the right ones would otherwise be dropped silently.
         let mut typo = good.clone();
-        typo["batch_in_epoc"] = typo
-            .as_object_mut()
-            .unwrap()
-            .remove("batch_in_epoch")
-            .unwrap();
+        typo["evaluated_epoch"] = serde_json::json!([1]);
         let msg = parse(&typo).unwrap_err().to_string();
         assert!(
-            msg.contains("trainer.json") && msg.contains("batch_in_epoc"),
+            msg.contains("trainer.json") && msg.contains("unknown field `evaluated_epoch`"),
             "{msg}"
         );
         let mut wrong = good.clone();

@@ -339,18 +339,17 @@ mod tests {
 
     #[test]
     fn misspelt_key_is_an_error_naming_file_and_key() {
+        // An extra key beside all the right ones (a rename would also miss a required field).
         let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
-        let enc = v["encoder"].as_object_mut().unwrap();
-        let heads = enc.remove("num_attn_head").unwrap();
-        enc.insert("num_atn_head".into(), heads);
-        key_error("typo.json", &v, "num_atn_head");
+        v["encoder"]["num_atn_head"] = json!(2);
+        key_error("typo.json", &v, "`encoder.num_atn_head`: unknown field");
         // A misspelt optional key is caught too (it would otherwise silently default).
         let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
         v["loss"]["oficial_cls_sum"] = json!(true);
-        key_error("typo_optional.json", &v, "oficial_cls_sum");
+        key_error("typo_optional.json", &v, "unknown field `oficial_cls_sum`");
         let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
         v["losses"] = json!({});
-        key_error("typo_top.json", &v, "losses");
+        key_error("typo_top.json", &v, "unknown field `losses`");
     }
 
     #[test]
