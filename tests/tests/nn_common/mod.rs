@@ -60,6 +60,51 @@ pub fn case_meta(file: &TensorFile, case: &str) -> serde_json::Value {
         .unwrap_or(serde_json::Value::Null)
 }
 
+/// Metadata value `key` of fixture case `case` as a number; panics naming the case and the key
+/// when the case has no metadata, lacks the key or holds a non-number there.
+#[track_caller]
+pub fn meta_f64(file: &TensorFile, case: &str, key: &str) -> f64 {
+    let meta = case_meta(file, case);
+    meta.get(key)
+        .unwrap_or_else(|| panic!("fixture case `{case}`: metadata lacks `{key}` (has {meta})"))
+        .as_f64()
+        .unwrap_or_else(|| {
+            panic!("fixture case `{case}`: metadata `{key}` is not a number ({meta})")
+        })
+}
+
+/// Metadata value `key` of fixture case `case` as a size (a non-negative integer); panics naming
+/// the case and the key otherwise.
+#[track_caller]
+pub fn meta_usize(file: &TensorFile, case: &str, key: &str) -> usize {
+    let meta = case_meta(file, case);
+    let v = meta
+        .get(key)
+        .unwrap_or_else(|| panic!("fixture case `{case}`: metadata lacks `{key}` (has {meta})"));
+    v.as_u64()
+        .unwrap_or_else(|| panic!("fixture case `{case}`: metadata `{key}` = {v} is not a size"))
+        as usize
+}
+
+/// Shape of fixture tensor `case.name`.
+#[track_caller]
+pub fn fx_shape(file: &TensorFile, case: &str, name: &str) -> Vec<usize> {
+    let key = format!("{case}.{name}");
+    file.get(&key)
+        .unwrap_or_else(|| panic!("fixture lacks `{key}`"))
+        .shape
+        .clone()
+}
+
+/// Shape of fixture tensor `case.name`, which must have rank `D`.
+#[track_caller]
+pub fn fx_dims<const D: usize>(file: &TensorFile, case: &str, name: &str) -> [usize; D] {
+    let s = fx_shape(file, case, name);
+    s.as_slice()
+        .try_into()
+        .unwrap_or_else(|_| panic!("fixture `{case}.{name}`: shape {s:?} is not of rank {D}"))
+}
+
 /// Tensor `case.name` of the fixture as a backend tensor.
 #[track_caller]
 pub fn fx<B: ptr_core::backend::Backend, const D: usize>(
