@@ -19,12 +19,14 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ptr-nn-record-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+/// A directory of the calling test's own (removed on drop): tests run in parallel, and one
+/// test's atomic write in progress must not show up in another's directory listing.
+fn tmp_dir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("ptr-nn-record-")
+        .tempdir()
+        .expect("temporary directory")
 }
 
 #[derive(Clone, Debug)]
@@ -81,7 +83,8 @@ fn save_load_reproduces_outputs_bit_for_bit() {
     }
     let net = net.eval();
     let want = run(&net);
-    let path = tmp("net.safetensors");
+    let dir = tmp_dir();
+    let path = dir.path().join("net.safetensors");
     save_with_config(&net, &cfg, &path).unwrap();
     assert!(path.with_extension("json").is_file());
     let (cfg2, loaded) = load_with_config(&path, |c: &NetConfig| c.init::<Cpu>(99)).unwrap();
@@ -97,16 +100,20 @@ fn save_load_reproduces_outputs_bit_for_bit() {
         .buffer_paths()
         .contains(&"poly.pre_mlps.1.running_var".to_string()));
     assert!(module_to_tensors(&net).contains_key("encoder.self_attn.in_proj_weight"));
-    // No temporary file is left beside the outputs.
-    let leftovers: Vec<_> = std::fs::read_dir(path.parent().unwrap())
+    // The directory is this test's own: it holds the two outputs and no temporary file.
+    let mut files: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp."))
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
-    assert!(leftovers.is_empty());
+    files.sort();
+    assert_eq!(
+        files,
+        ["net.json", "net.safetensors"],
+        "files left beside the outputs"
+    );
     // f64 modules round trip in f64.
     let n64 = cfg.init::<Cpu64>(3).eval();
-    let p64 = tmp("net64.safetensors");
+    let p64 = dir.path().join("net64.safetensors");
     save_module(&n64, &p64, BTreeMap::new()).unwrap();
     let mut back = cfg.init::<Cpu64>(4).eval();
     load_module(&mut back, &p64, &KeyMap::new(), LoadOptions::strict()).unwrap();
@@ -117,7 +124,8 @@ fn save_load_reproduces_outputs_bit_for_bit() {
 fn load_errors_name_the_keys() {
     let cfg = NetConfig::small();
     let net = cfg.init::<Cpu>(1);
-    let path = tmp("ok.safetensors");
+    let dir = tmp_dir();
+    let path = dir.path().join("ok.safetensors");
     save_module(&net, &path, BTreeMap::new()).unwrap();
 
     // Shape mismatch: a wider model.
@@ -147,7 +155,7 @@ fn load_errors_name_the_keys() {
     file.tensors.remove("encoder.norm2.bias");
     file.tensors
         .insert("encoder.extra".into(), HostTensor::f32(vec![1], vec![0.0]));
-    let bad = tmp("bad.safetensors");
+    let bad = dir.path().join("bad.safetensors");
     write_safetensors(&bad, &file).unwrap();
     let mut m = cfg.init::<Cpu>(3);
     let msg = load_module(&mut m, &bad, &KeyMap::new(), LoadOptions::strict())
@@ -160,7 +168,7 @@ fn load_errors_name_the_keys() {
     assert_eq!(report.missing, ["encoder.norm2.bias"]);
 
     // A broken file is an error naming the file, not a panic.
-    let junk = tmp("junk.safetensors");
+    let junk = dir.path().join("junk.safetensors");
     std::fs::write(&junk, b"not a safetensors file").unwrap();
     let msg = load_module(&mut m, &junk, &KeyMap::new(), LoadOptions::strict())
         .unwrap_err()
@@ -199,7 +207,8 @@ fn key_maps_split_pack_transpose_and_rename() {
             data: ptr_core::record::HostData::I64(vec![3]),
         },
     );
-    let path = tmp("foreign.safetensors");
+    let dir = tmp_dir();
+    let path = dir.path().join("foreign.safetensors");
     write_safetensors(&path, &file).unwrap();
     let back = KeyMap::pytorch()
         .select_prefix("model.")
@@ -243,9 +252,10 @@ fn adamw_state_round_trip_continues_identically() {
         let g = loss(&m).backward();
         opt.step(1e-2, &mut m, &g);
     }
-    let path = tmp("adamw.safetensors");
+    let dir = tmp_dir();
+    let path = dir.path().join("adamw.safetensors");
     opt.save(&path).unwrap();
-    let wpath = tmp("p.safetensors");
+    let wpath = dir.path().join("p.safetensors");
     save_module(&m, &wpath, BTreeMap::new()).unwrap();
     let mut opt2 = AdamW::<Ad>::load(&path, &dev()).unwrap();
     assert_eq!(opt2.state["w"].step, 2);
