@@ -5,8 +5,7 @@
 
 mod alloc;
 mod attention;
-#[cfg(test)]
-mod avx512_gate;
+pub mod avx512_gate;
 mod backend;
 mod element;
 mod elementwise;
@@ -17,7 +16,7 @@ mod local_attention;
 mod matmul;
 mod reduce;
 mod sgemm;
-mod simd;
+pub mod simd;
 mod sort;
 mod strided;
 mod team;

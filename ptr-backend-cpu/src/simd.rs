@@ -4,8 +4,8 @@
 //! 16 or 8 lanes wide. The compiler clears the upper vector state (`vzeroupper`) when such a
 //! wrapper returns, so the baseline code after it pays no transition penalty.
 //!
-//! Unit tests can force a level for every thread and count the calls each wrapper received
-//! (`forced`), so every level the CPU supports is tested, not only the one `detected` picks.
+//! Tests can force a level for every thread and count the calls it received (`forced`), so every
+//! level the CPU supports is tested, not only the one `detected` picks.
 
 /// Which instruction set the running CPU offers for the wrappers.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -15,7 +15,6 @@ pub enum Level {
     Baseline,
 }
 
-#[cfg(test)]
 impl Level {
     /// Whether the running CPU can execute this level's wrapper.
     pub fn supported(self) -> bool {
@@ -27,14 +26,16 @@ impl Level {
     }
 }
 
-/// The level `dispatch!` runs: the detected one (in unit tests, the forced one if any).
+/// The level `dispatch!` runs: the forced one if any (counted), else the detected one.
 #[inline]
 pub fn level() -> Level {
-    #[cfg(test)]
-    if let Some(l) = forced::get() {
-        return l;
+    match forced::get() {
+        Some(l) => {
+            forced::count(l);
+            l
+        }
+        None => detected(),
     }
-    detected()
 }
 
 /// The best level the CPU supports (the feature checks are cached by std).
@@ -69,10 +70,7 @@ macro_rules! dispatch {
             unsafe fn wide256<R>(f: impl FnOnce() -> R) -> R {
                 f()
             }
-            let level = $crate::simd::level();
-            #[cfg(test)]
-            $crate::simd::forced::count(level);
-            match level {
+            match $crate::simd::level() {
                 // SAFETY: the CPU supports the wrapper's features (checked by `level`).
                 $crate::simd::Level::Avx512 => unsafe { wide512(|| $f($($arg),*)) },
                 // SAFETY: as above.
@@ -88,9 +86,8 @@ macro_rules! dispatch {
 }
 pub(crate) use dispatch;
 
-/// Unit-test control of `dispatch!`: a level forced for every thread (so rayon workers follow)
-/// and the number of calls each level received.
-#[cfg(test)]
+/// Test control of `dispatch!`: a level forced for every thread (so rayon workers follow) and the
+/// number of calls it received while forced. Unforced, `level` pays one relaxed atomic load.
 pub mod forced {
     use super::Level;
     use std::sync::atomic::{AtomicU8, AtomicUsize, Ordering};
@@ -107,6 +104,8 @@ pub mod forced {
         LEVELS.iter().position(|&x| x == l).unwrap()
     }
 
+    /// The forced level, if any.
+    #[inline]
     pub fn get() -> Option<Level> {
         match FORCED.load(Ordering::Relaxed) {
             0 => None,
@@ -114,17 +113,18 @@ pub mod forced {
         }
     }
 
-    pub fn count(l: Level) {
+    pub(crate) fn count(l: Level) {
         CALLS[index(l)].fetch_add(1, Ordering::Relaxed);
     }
 
-    /// Dispatched calls that ran `l`'s wrapper so far (from any test).
+    /// Dispatched calls that ran `l`'s wrapper while it was forced (by any caller so far).
     pub fn calls(l: Level) -> usize {
         CALLS[index(l)].load(Ordering::Relaxed)
     }
 
     /// Runs `f` with every `dispatch!` (on any thread) taking `level`, which the CPU must
-    /// support. Other tests running meanwhile take it too, which changes no result.
+    /// support (panics otherwise). Callers are serialised; other work running meanwhile in the
+    /// process takes the level too, which changes no result.
     pub fn with_level<R>(level: Level, f: impl FnOnce() -> R) -> R {
         assert!(level.supported(), "forcing {level:?}, which this CPU lacks");
         let _lock = LOCK.lock().unwrap_or_else(|e| e.into_inner());
@@ -139,6 +139,3 @@ pub mod forced {
         f()
     }
 }
-
-#[cfg(test)]
-mod tests;
