@@ -244,6 +244,16 @@ fn constant_velocity(scenes: &[Scenario]) -> Result<MotionMetricsReport, Box<dyn
     Ok(run.report)
 }
 
+/// The scenes of `scenes` whose ids are in `scored` (an evaluation's scored scenes).
+fn scored_only(scenes: &[Scenario], scored: &[String]) -> Vec<Scenario> {
+    let ids: std::collections::BTreeSet<&str> = scored.iter().map(String::as_str).collect();
+    scenes
+        .iter()
+        .filter(|s| ids.contains(s.scenario_id.as_str()))
+        .cloned()
+        .collect()
+}
+
 /// Per behaviour group and object type: minADE (mean over the 3 s, 5 s, 8 s steps) and the 8 s
 /// miss rate of the model and constant velocity, with the number of agents at 8 s.
 fn behaviour_table(
@@ -259,8 +269,11 @@ fn behaviour_table(
         if scenes.is_empty() {
             continue;
         }
-        let m = evaluate_mtr(model, &scenes, sample, 8)?;
-        let cv = constant_velocity(&scenes)?;
+        let ev = evaluate_mtr(model, &scenes, sample, 8)?;
+        let (m, cv) = (
+            ev.report,
+            constant_velocity(&scored_only(&scenes, &ev.scored))?,
+        );
         for t in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"] {
             let ade = |r: &MotionMetricsReport| {
                 let v: Vec<f64> = [3, 5, 15]
@@ -506,7 +519,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     let steps0 = trainer.state.scenes_seen;
     let eval_set: Vec<Scenario> = val.iter().take(40).cloned().collect();
     trainer.fit(&source, &mut |m, _| {
-        Ok(headline_metrics(&evaluate_mtr(m, &eval_set, &sample, 8)?))
+        let ev = evaluate_mtr(m, &eval_set, &sample, 8)?;
+        let mut h = headline_metrics(&ev.report);
+        h.insert("skipped_scenes".into(), ev.skipped.len() as f64);
+        Ok(h)
     })?;
     let train_s = t0.elapsed().as_secs_f64();
     let scenes = trainer.state.scenes_seen - steps0;
@@ -519,14 +535,19 @@ fn main() -> Result<(), Box<dyn Error>> {
         trainer.losses.last().map(|l| l.1).unwrap_or(f64::NAN),
     );
     let t1 = Instant::now();
-    let report = evaluate_mtr(&trainer.model, &val, &sample, 8)?;
+    let ev = evaluate_mtr(&trainer.model, &val, &sample, 8)?;
     let infer_s = t1.elapsed().as_secs_f64();
     eprintln!(
         "inference + metrics on {} held-out scenes: {infer_s:.1} s ({:.2} scenes/s)",
         val.len(),
         val.len() as f64 / infer_s.max(1e-9)
     );
-    let cv = constant_velocity(&val)?;
+    for s in &ev.skipped {
+        eprintln!("held-out scene skipped (could not be featurised) {s}");
+    }
+    // Constant velocity is scored on exactly the scenes the model was scored on.
+    let report = ev.report;
+    let cv = constant_velocity(&scored_only(&val, &ev.scored))?;
     table(&report, &cv);
     if a.breakdown {
         behaviour_table(&trainer.model, &val, &sample)?;

@@ -1,28 +1,36 @@
-//! MTR training end to end on small synthetic sets: the loss falls; resuming from a checkpoint
-//! continues with the same losses as an uninterrupted run; a non-finite loss stops with the batch
-//! named; and (a few minutes) a trained tiny model beats constant velocity on held-out scenes in
-//! minADE and 8 s miss rate.
+//! MTR training end to end on small synthetic sets: resuming from a checkpoint continues with the
+//! same losses as an uninterrupted run; a non-finite loss stops with the batch named; evaluation
+//! lists the scenes it could not score; and one shared training run (a few minutes, `trained()`)
+//! of the tiny model beats constant velocity on the same held-out scenes by a measured margin
+//! while the untrained model loses, and lowers the held-out loss in a way that depends on each
+//! agent's inputs (not only on the output scale).
 
 mod support;
 
 use std::collections::BTreeMap;
+use std::sync::OnceLock;
 
 use ptr_backend_cpu::CpuAutodiff;
+use ptr_core::nn::Module;
+use ptr_core::prelude::*;
+use ptr_models::features::array::Array;
 use ptr_models::features::batch::LoaderConfig;
 use ptr_models::features::batch::MtrBatch;
+use ptr_models::features::sample::SampleConfig;
+use ptr_models::loss::mtr_loss;
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
-use ptr_models::models::mtr::{Mtr, MtrConfig};
+use ptr_models::models::mtr::{Mtr, MtrConfig, MtrInput, MtrTargets};
+use ptr_models::scenario::{ObjectType, Scenario};
 use ptr_models::train::mtr::{headline_metrics, mtr_output_lr_groups};
 use ptr_models::train::{evaluate_mtr, BatchSource, MtrSource, TrainError, Trainer, TrainerConfig};
 use support::mtr as s;
 
 type B = CpuAutodiff<f32>;
 
-fn tmpdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ptr-mtr-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A fresh directory of this test's own, removed when the guard drops.
+fn tmpdir() -> tempfile::TempDir {
+    tempfile::tempdir().expect("temporary directory")
 }
 
 fn source(
@@ -49,28 +57,6 @@ fn mean(v: &[(u64, f64)]) -> f64 {
 }
 
 #[test]
-fn loss_falls_on_a_small_synthetic_set() {
-    let scenes = s::scenes(8, 7);
-    let sc = s::sample_config(48);
-    let cfg = MtrConfig::tiny();
-    let model: Mtr<B> = cfg.init(s::intention(&scenes, &sc, 16), &Default::default(), 0);
-    let tcfg = TrainerConfig {
-        epochs: 8,
-        lr: 3e-3,
-        progress: false,
-        ..TrainerConfig::default()
-    };
-    let mut t = Trainer::new(model, tcfg).unwrap();
-    t.fit(&source(scenes, 48, 4, 1), &mut |_, _| Ok(BTreeMap::new()))
-        .unwrap();
-    assert_eq!(t.losses.len(), 16);
-    let first = mean(&t.losses[..4]);
-    let last = mean(&t.losses[12..]);
-    // Same 8 scenes every epoch: memorising them must lower the loss substantially.
-    assert!(last < 0.7 * first, "loss {first} -> {last}: {:?}", t.losses);
-}
-
-#[test]
 fn resume_continues_with_identical_losses() {
     let scenes = s::scenes(6, 3);
     let sc = s::sample_config(32);
@@ -91,15 +77,15 @@ fn resume_continues_with_identical_losses() {
         ..TrainerConfig::default()
     };
     // 6 scenes, batch 2: 3 batches per epoch, 6 steps; interrupt after step 4 (mid-epoch 2).
-    let full_dir = tmpdir("full");
-    let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&full_dir, None)).unwrap();
+    let (full_tmp, part_tmp) = (tmpdir(), tmpdir());
+    let (full_dir, part_dir) = (full_tmp.path(), part_tmp.path());
+    let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(full_dir, None)).unwrap();
     full.fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| {
         Ok(BTreeMap::new())
     })
     .unwrap();
-    let part_dir = tmpdir("part");
     let mut first =
-        Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(&part_dir, Some(4))).unwrap();
+        Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(part_dir, Some(4))).unwrap();
     first
         .fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| {
             Ok(BTreeMap::new())
@@ -110,7 +96,7 @@ fn resume_continues_with_identical_losses() {
     // Resumed at its step limit: no further step (and nothing written to the checkpoint).
     let mut at_limit = Trainer::resume(
         cfg.init::<B>(ip.clone(), &dev, 77),
-        tcfg(&part_dir, Some(4)),
+        tcfg(part_dir, Some(4)),
         &part_dir.join("checkpoints"),
         &dev,
     )
@@ -126,7 +112,7 @@ fn resume_continues_with_identical_losses() {
     // A fresh model (different init seed: the checkpoint must replace everything).
     let mut resumed = Trainer::resume(
         cfg.init::<B>(ip, &dev, 77),
-        tcfg(&part_dir, None),
+        tcfg(part_dir, None),
         &part_dir.join("checkpoints"),
         &dev,
     )
@@ -139,8 +125,6 @@ fn resume_continues_with_identical_losses() {
     assert_eq!(resumed.losses, full.losses[4..].to_vec());
     let log = std::fs::read_to_string(part_dir.join("train.jsonl")).unwrap();
     assert!(log.lines().count() >= 6 && log.contains("\"loss\""));
-    let _ = std::fs::remove_dir_all(full_dir);
-    let _ = std::fs::remove_dir_all(part_dir);
 }
 
 /// Wraps a source and poisons one feature of batch `bad` with a NaN.
@@ -173,10 +157,11 @@ fn non_finite_loss_stops_and_names_the_batch() {
     let sc = s::sample_config(32);
     let cfg = MtrConfig::tiny();
     let model: Mtr<B> = cfg.init(s::intention(&scenes, &sc, 16), &Default::default(), 0);
-    let out = tmpdir("nan");
+    let tmp = tmpdir();
+    let out = tmp.path();
     let tcfg = TrainerConfig {
         epochs: 1,
-        out_dir: Some(out.clone()),
+        out_dir: Some(out.to_path_buf()),
         checkpoint_every: 1,
         progress: false,
         ..TrainerConfig::default()
@@ -199,74 +184,248 @@ fn non_finite_loss_stops_and_names_the_batch() {
     // The last good checkpoint (after step 1) is the one on disk.
     let latest = std::fs::read_to_string(out.join("checkpoints/LATEST")).unwrap();
     assert_eq!(latest.trim(), "ckpt-000000001");
-    let _ = std::fs::remove_dir_all(out);
 }
 
-/// The end-to-end acceptance check of issue 7: the `tiny` MTR trained for `STEPS` steps (batch 4,
-/// AdamW lr `LR` with a 20-step linear warm-up and a cosine decay, MTR's global-norm clip 1000,
-/// the trajectory regressors' output layers at `OUT_LR` times the learning rate:
-/// `train::mtr::mtr_output_lr_groups`) on `TRAIN` synthetic scenes beats constant velocity on
-/// `VAL` held-out synthetic scenes (other seeds) in minADE (the `average` breakdown), minADE at
-/// 8 s and miss rate at 8 s (means over the object types present). Deterministic (seeded data,
-/// init and batch order). The learning curve and the numbers go to stderr.
+/// A scene that cannot be featurised (its tracks to predict are all of a type MTR does not
+/// predict) is listed in `skipped` with the reason, left out of `scored`, and the other scenes are
+/// scored; the count of scenes is never silently smaller than the input.
+#[test]
+fn evaluation_lists_the_scenes_it_could_not_score() {
+    let mut scenes = s::scenes(3, 21);
+    let sc = s::sample_config(32);
+    for r in scenes[1].tracks_to_predict.clone() {
+        scenes[1].tracks[r.track_index as usize].object_type = ObjectType::Other;
+    }
+    let model: Mtr<B> =
+        MtrConfig::tiny().init(s::intention(&scenes, &sc, 16), &Default::default(), 0);
+    let ev = evaluate_mtr(&model, &scenes, &sc, 2).unwrap();
+    let id = |i: usize| scenes[i].scenario_id.clone();
+    assert_eq!(ev.scored, vec![id(0), id(2)]);
+    assert_eq!(ev.skipped.len(), 1, "{:?}", ev.skipped);
+    assert_eq!(ev.skipped[0].scenario_id, id(1));
+    assert!(ev.skipped[0].reason.contains(&id(1)), "{}", ev.skipped[0]);
+}
+
+/// The one training run the end-to-end tests share (trained on first use): the `tiny` MTR
+/// trained for `STEPS` steps (batch 4, AdamW lr `LR` with a 20-step linear warm-up and a cosine
+/// decay, MTR's global-norm clip 1000, the trajectory regressors' output layers at `OUT_LR` times
+/// the learning rate: `train::mtr::mtr_output_lr_groups`) on `TRAIN` synthetic scenes, the same
+/// model before training, and `VAL` held-out synthetic scenes (other seeds). Deterministic
+/// (seeded data, init and batch order). The learning curve goes to stderr.
+struct Trained {
+    untrained: Mtr<B>,
+    model: Mtr<B>,
+    val: Vec<Scenario>,
+    sample: SampleConfig,
+}
+
+fn trained() -> &'static Trained {
+    static RUN: OnceLock<Trained> = OnceLock::new();
+    RUN.get_or_init(|| {
+        const STEPS: u64 = 960;
+        const TRAIN: usize = 240;
+        const VAL: usize = 120;
+        const POLYLINES: usize = 48;
+        const LR: f64 = 5e-3;
+        const OUT_LR: f64 = 20.0;
+        let train = s::scenes(TRAIN, 100);
+        let val = s::scenes(VAL, 200);
+        let sample = s::sample_config(POLYLINES);
+        let cfg = MtrConfig::tiny();
+        let k = cfg.decoder.num_intention_points;
+        let untrained: Mtr<B> = cfg.init(s::intention(&train, &sample, k), &Default::default(), 0);
+        let tcfg = TrainerConfig {
+            epochs: 1000,
+            lr: LR,
+            warmup_steps: 20,
+            cosine_steps: Some(STEPS),
+            max_steps: Some(STEPS),
+            progress: false,
+            lr_multipliers: mtr_output_lr_groups(&cfg, OUT_LR),
+            ..TrainerConfig::default()
+        };
+        let mut t = Trainer::new(untrained.clone(), tcfg).unwrap();
+        t.fit(&source(train, POLYLINES, 4, 0), &mut |_, _| {
+            Ok(BTreeMap::new())
+        })
+        .unwrap();
+        assert_eq!(t.losses.len() as u64, STEPS);
+        let curve: Vec<String> = t
+            .losses
+            .chunks(40)
+            .map(|c| format!("{}: {:.1}", c[c.len() - 1].0, mean(c)))
+            .collect();
+        eprintln!("mean loss by 40 steps: {}", curve.join(", "));
+        Trained {
+            untrained,
+            model: t.model,
+            val,
+            sample,
+        }
+    })
+}
+
+/// Headline metrics of `model` on the held-out scenes, after checking that every scene was scored.
+fn scored_on_all(run: &Trained, model: &Mtr<B>) -> BTreeMap<String, f64> {
+    let ev = evaluate_mtr(model, &run.val, &run.sample, 8).unwrap();
+    let ids: Vec<String> = run.val.iter().map(|s| s.scenario_id.clone()).collect();
+    assert!(ev.skipped.is_empty(), "skipped scenes: {:?}", ev.skipped);
+    assert_eq!(
+        ev.scored, ids,
+        "the model was not scored on every held-out scene"
+    );
+    headline_metrics(&ev.report)
+}
+
+fn constant_velocity(val: &[Scenario]) -> BTreeMap<String, f64> {
+    let cv = evaluate_baseline(
+        val.iter().cloned().map(Ok),
+        Baseline::ConstantVelocity,
+        false,
+        false,
+    )
+    .unwrap();
+    assert_eq!(cv.scenarios, val.len(), "constant velocity skipped scenes");
+    headline_metrics(&cv.report)
+}
+
+/// The end-to-end acceptance check of issue 7: the trained tiny MTR beats constant velocity on the
+/// same `VAL` held-out scenes (none skipped, checked) in minADE (the `average` breakdown), minADE
+/// at 8 s and miss rate at 8 s (means over the object types present), each by a margin: the
+/// model's value at most `MARGIN` times constant velocity's. Negative control: the same model
+/// before training, scored the same way, loses to constant velocity on each metric (so passing
+/// needs what training learnt, not something the evaluation gives any model).
 #[test]
 fn tiny_mtr_beats_constant_velocity_on_held_out_scenes() {
-    const STEPS: u64 = 960;
-    const TRAIN: usize = 240;
-    const VAL: usize = 120;
-    const POLYLINES: usize = 48;
-    const LR: f64 = 5e-3;
-    const OUT_LR: f64 = 20.0;
-    let train = s::scenes(TRAIN, 100);
-    let val = s::scenes(VAL, 200);
-    let sc = s::sample_config(POLYLINES);
-    let cfg = MtrConfig::tiny();
-    let k = cfg.decoder.num_intention_points;
-    let model: Mtr<B> = cfg.init(s::intention(&train, &sc, k), &Default::default(), 0);
-    let tcfg = TrainerConfig {
-        epochs: 1000,
-        lr: LR,
-        warmup_steps: 20,
-        cosine_steps: Some(STEPS),
-        max_steps: Some(STEPS),
-        progress: false,
-        lr_multipliers: mtr_output_lr_groups(&cfg, OUT_LR),
-        ..TrainerConfig::default()
-    };
-    let mut t = Trainer::new(model, tcfg).unwrap();
-    t.fit(&source(train, POLYLINES, 4, 0), &mut |_, _| {
-        Ok(BTreeMap::new())
-    })
-    .unwrap();
-    let curve: Vec<String> = t
-        .losses
-        .chunks(40)
-        .map(|c| format!("{}: {:.1}", c[c.len() - 1].0, mean(c)))
-        .collect();
-    eprintln!("mean loss by 40 steps: {}", curve.join(", "));
-    let first = mean(&t.losses[..20]);
-    let last = mean(&t.losses[t.losses.len() - 20..]);
-    assert!(last < 0.1 * first, "loss {first} -> {last}");
-    let m = headline_metrics(&evaluate_mtr(&t.model, &val, &sc, 8).unwrap());
-    let cv = headline_metrics(
-        &evaluate_baseline(
-            val.into_iter().map(Ok),
-            Baseline::ConstantVelocity,
-            false,
-            false,
-        )
-        .unwrap()
-        .report,
-    );
-    eprintln!("model {m:?}\nconstant velocity {cv:?}");
-    for key in ["min_ade", "min_ade_8s", "miss_rate_8s"] {
+    let run = trained();
+    let m = scored_on_all(run, &run.model);
+    let m0 = scored_on_all(run, &run.untrained);
+    let cv = constant_velocity(&run.val);
+    eprintln!("model {m:?}\nuntrained {m0:?}\nconstant velocity {cv:?}");
+    // Measured (960 steps), model / constant velocity on the held-out scenes:
+    //   seeds of `trained()` (train 100, val 200, init 0): minADE 0.970 / 1.384 (0.70), minADE 8 s
+    //   1.657 / 2.400 (0.69), miss rate 8 s 0.255 / 0.358 (0.71); untrained 7.13, 10.0, 0.79;
+    //   seeds 101, 301, 1: 0.64, 0.63, 0.92;  seeds 102, 302, 2: 0.63, 0.60, 0.56.
+    // A change of rounding (kernels, opt level) can perturb 960 steps as much as another seed,
+    // so the margins hold for all three: minADE at most 0.85 x (half the smallest gap); the 8 s
+    // miss rate, which varies most across seeds, at most 0.95 x.
+    const MARGIN: [(&str, f64); 3] = [
+        ("min_ade", 0.85),
+        ("min_ade_8s", 0.85),
+        ("miss_rate_8s", 0.95),
+    ];
+    for (key, margin) in MARGIN {
         assert!(
-            m[key] < cv[key],
-            "{key}: model {} vs constant velocity {}",
+            m[key] <= margin * cv[key],
+            "{key}: model {} vs constant velocity {} (required: at most {margin} x)",
             m[key],
             cv[key]
         );
+        assert!(
+            m0[key] > cv[key] && m0[key] > m[key],
+            "{key}: the untrained model ({}) does not lose to constant velocity ({}) and the \
+             trained model ({})",
+            m0[key],
+            cv[key],
+            m[key]
+        );
     }
+}
+
+/// Mean MTR loss per center agent (eval mode, no graph) over `batches`; with `permute`, each
+/// center agent's targets (its future, the dense futures of its scene's objects, its goal) are
+/// another center agent's of the same type, half the type's agents further on in the batch.
+fn held_out_loss(model: &Mtr<B>, batches: &[MtrBatch], permute: bool) -> f64 {
+    let mut m = model.clone();
+    m.set_training(false);
+    let dev = Default::default();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for b in batches {
+        let t = if permute {
+            mismatched_targets(b)
+        } else {
+            b.clone()
+        };
+        let l = no_grad(|| {
+            let out = m.forward(&MtrInput::from_batch(b, &dev));
+            mtr_loss(&out, &MtrTargets::from_batch(&t, &dev), &m.config.loss)
+                .total
+                .scalar_f64()
+        });
+        sum += l * b.num_center() as f64;
+        n += b.num_center();
+    }
+    sum / n as f64
+}
+
+/// `b` with the target fields of center agent `i` taken from `perm[i]`: a cyclic shift by half
+/// within each object type (a pedestrian's future stays a pedestrian's).
+fn mismatched_targets(b: &MtrBatch) -> MtrBatch {
+    let n = b.num_center();
+    let mut perm: Vec<usize> = (0..n).collect();
+    let mut types = Vec::new();
+    for t in &b.center_objects_type {
+        if !types.contains(t) {
+            types.push(*t);
+        }
+    }
+    for ty in types {
+        let idx: Vec<usize> = (0..n).filter(|&i| b.center_objects_type[i] == ty).collect();
+        for (j, &i) in idx.iter().enumerate() {
+            perm[i] = idx[(j + idx.len() / 2) % idx.len()];
+        }
+    }
+    let rows = |a: &Array| {
+        let w = a.data.len() / n;
+        let mut out = a.clone();
+        for (i, &p) in perm.iter().enumerate() {
+            out.data[i * w..(i + 1) * w].copy_from_slice(&a.data[p * w..(p + 1) * w]);
+        }
+        out
+    };
+    let mut t = b.clone();
+    t.center_gt_trajs = rows(&b.center_gt_trajs);
+    t.center_gt_trajs_mask = rows(&b.center_gt_trajs_mask);
+    t.obj_trajs_future_state = rows(&b.obj_trajs_future_state);
+    t.obj_trajs_future_mask = rows(&b.obj_trajs_future_mask);
+    t.center_gt_final_valid_idx = perm
+        .iter()
+        .map(|&p| b.center_gt_final_valid_idx[p])
+        .collect();
+    t
+}
+
+/// Held-out loss, not training loss: the trained model's loss on the held-out scenes is far below
+/// the untrained one's, and below the loss of the same predictions scored against another agent's
+/// future (`mismatched_targets`) by a margin. Fitting the output scale alone (a prediction that
+/// ignores the scene) lowers both the same way, so only the second check shows the predictions
+/// depend on each agent's inputs.
+#[test]
+fn held_out_loss_falls_and_depends_on_the_inputs() {
+    let run = trained();
+    let batches: Vec<MtrBatch> = run
+        .val
+        .chunks(40)
+        .map(|c| s::batch(c, &run.sample))
+        .collect();
+    let before = held_out_loss(&run.untrained, &batches, false);
+    let after = held_out_loss(&run.model, &batches, false);
+    let shuffled = held_out_loss(&run.model, &batches, true);
+    eprintln!("held-out loss: untrained {before:.3}, trained {after:.3}, mismatched targets {shuffled:.3}");
+    // Measured (seeds 100/200/0; 101/301/1; 102/302/2): untrained 33794, 29842, 29632; trained
+    // 480, 282, 296; mismatched targets 770300, 1305376, 1138070 (1600 x to 4600 x: the trained
+    // model's modes are tight around each agent's own future). A prediction that ignores the
+    // inputs scores the same against any agent's future of the type (ratio ~1: a model trained
+    // on zeroed inputs gave 1.0000001), so 10 x cannot be reached by fitting the output scale;
+    // trained / untrained measured 0.010 to 0.014, required below 0.05. The ratios assume a
+    // positive loss (as measured).
+    assert!(after > 0.0, "held-out loss {after}");
+    assert!(after < 0.05 * before, "held-out loss {before} -> {after}");
+    assert!(
+        shuffled > 10.0 * after,
+        "held-out loss {after} with each agent's own targets vs {shuffled} with another agent's: \
+         the predictions do not depend on the agent's inputs"
+    );
 }
 
 /// A parameter group at factor `f` moves `f` times as far as plain AdamW in the same step; the

@@ -11,7 +11,7 @@ pub mod trainer;
 
 pub use checkpoint::{latest_checkpoint, CheckpointError, TrainerState};
 pub use log::JsonlLog;
-pub use mtr::{evaluate_mtr, mtr_submission, predict_mtr, MtrSource};
+pub use mtr::{evaluate_mtr, mtr_submission, predict_mtr, MtrEvaluation, MtrSource, SkippedScene};
 pub use trainer::{
     BatchSource, LrGroup, StepOutcome, TrainError, TrainModel, Trainer, TrainerConfig,
 };

@@ -1,7 +1,8 @@
 //! MTR glue for the trainer: the training step of [`Mtr`] (forward, MTR loss, hook losses), a
 //! shuffled, prefetching loader over in-memory scenarios ([`MtrSource`], built on the features'
 //! `PrefetchLoader` with the same per-batch seeding as `features::batch::mtr_loader`, plus a start
-//! offset for exact resume), prediction (eval mode, no graph) and evaluation with the WOMD metrics.
+//! offset for exact resume), prediction (eval mode, no graph) and evaluation with the WOMD metrics
+//! (which reports the scenes it scored and the ones it had to leave out).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -189,9 +190,25 @@ pub fn predicted_modes(
     out
 }
 
+/// A scene left out of a prediction run: its id and why it could not be featurised.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SkippedScene {
+    pub scenario_id: String,
+    pub reason: String,
+}
+
+impl std::fmt::Display for SkippedScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.scenario_id, self.reason)
+    }
+}
+
+/// The batches of a prediction run with their final predictions.
+pub type PredictedBatches = Vec<(MtrBatch, Vec<FinalPrediction>)>;
+
 /// The model's predictions for `scenarios` (eval mode, no autodiff graph): per featurised batch the
 /// batch and its final predictions (6 modes, agent frame), the submission entries (world frame),
-/// and the number of scenes that could not be featurised.
+/// and the scenes that could not be featurised (in input order, with the reason).
 pub fn predict_mtr<B: Backend, H: MtrHooks<B>>(
     model: &Mtr<B, H>,
     scenarios: &[Scenario],
@@ -199,9 +216,9 @@ pub fn predict_mtr<B: Backend, H: MtrHooks<B>>(
     batch_size: usize,
 ) -> Result<
     (
-        Vec<(MtrBatch, Vec<FinalPrediction>)>,
+        PredictedBatches,
         Vec<ChallengeScenarioPredictions>,
-        usize,
+        Vec<SkippedScene>,
     ),
     String,
 > {
@@ -213,14 +230,17 @@ pub fn predict_mtr<B: Backend, H: MtrHooks<B>>(
     let mut rng = StdRng::seed_from_u64(0);
     let mut out = Vec::new();
     let mut entries = Vec::new();
-    let mut skipped = 0;
+    let mut skipped = Vec::new();
     for chunk in scenarios.chunks(batch_size.max(1)) {
         let samples: Vec<_> = chunk
             .iter()
             .filter_map(|s| match build_sample(s, sample, &mut rng) {
                 Ok(x) => Some(x),
-                Err(_) => {
-                    skipped += 1;
+                Err(e) => {
+                    skipped.push(SkippedScene {
+                        scenario_id: s.scenario_id.clone(),
+                        reason: e.to_string(),
+                    });
                     None
                 }
             })
@@ -255,26 +275,45 @@ pub fn mtr_submission(
     }
 }
 
-/// WOMD motion metrics (challenge config) of the model on `scenarios` (those that featurise).
+/// What [`evaluate_mtr`] scored: the report, the ids of the scenes it covers (input order) and the
+/// scenes left out because they could not be featurised, so that a caller comparing the model with
+/// a baseline can check (or restrict the baseline to) the same scenes.
+#[derive(Debug, Clone)]
+pub struct MtrEvaluation {
+    pub report: MotionMetricsReport,
+    pub scored: Vec<String>,
+    pub skipped: Vec<SkippedScene>,
+}
+
+/// WOMD motion metrics (challenge config) of the model on `scenarios`. A scene that cannot be
+/// featurised is left out and listed in `skipped`; every other scene must have a prediction for
+/// each of its tracks to predict (a missing scene or object is an error naming it).
 pub fn evaluate_mtr<B: Backend, H: MtrHooks<B>>(
     model: &Mtr<B, H>,
     scenarios: &[Scenario],
     sample: &SampleConfig,
     batch_size: usize,
-) -> Result<MotionMetricsReport, String> {
-    let (_, entries, _) = predict_mtr(model, scenarios, sample, batch_size)?;
-    let predicted: std::collections::BTreeSet<String> =
-        entries.iter().map(|e| e.scenario_id.clone()).collect();
+) -> Result<MtrEvaluation, String> {
+    let (_, entries, skipped) = predict_mtr(model, scenarios, sample, batch_size)?;
+    let left_out: std::collections::BTreeSet<&str> =
+        skipped.iter().map(|s| s.scenario_id.as_str()).collect();
     let sub = mtr_submission(entries, model.num_params());
     let mut ev = SubmissionEvaluator::new(MotionMetricsConfig::challenge(), &sub)
         .map_err(|e| e.to_string())?;
+    let mut scored = Vec::new();
     for s in scenarios
         .iter()
-        .filter(|s| predicted.contains(&s.scenario_id))
+        .filter(|s| !left_out.contains(s.scenario_id.as_str()))
     {
         ev.add_scenario(s).map_err(|e| e.to_string())?;
+        scored.push(s.scenario_id.clone());
     }
-    ev.finish(true).map_err(|e| e.to_string())
+    let report = ev.finish(false).map_err(|e| e.to_string())?;
+    Ok(MtrEvaluation {
+        report,
+        scored,
+        skipped,
+    })
 }
 
 /// The headline numbers of a report: the `average` minADE, minFDE and miss rate, and the 8 s ones
