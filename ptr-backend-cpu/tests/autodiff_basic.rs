@@ -77,14 +77,29 @@ fn backward_frees_saved_state_and_detach_no_grad_work() {
     assert!(x.exp().is_tracked());
 }
 
+/// Ops on the inner backend record nothing: a value computed from a tracked leaf through `inner()`
+/// and wrapped back with `from_inner` is untracked, so backward treats it as a constant.
 #[test]
 fn inner_backend_has_no_graph() {
     let d = CpuDevice;
-    let x = Tensor::<CpuBackend<f32>, 2>::from_vec(vec![1.0f32, 2.0, 3.0, 4.0], [2, 2], &d);
-    let y = x.matmul(&x).softmax(1);
-    assert_eq!(y.dims(), [2, 2]);
-    let v = y.to_vec();
-    assert!((v[0] + v[1] - 1.0).abs() < 1e-6);
+    let xs = [0.5, -1.0, 2.0];
+    let x = Tensor::<A, 1>::from_vec(xs.to_vec(), [3], &d).require_grad();
+    let y = Tensor::<A, 1>::from_inner(x.inner().exp());
+    assert!(!y.is_tracked());
+    let g = (&x * &y).sum().backward();
+    // d/dx sum(x * y) with y constant is y = exp(x); had the inner exp been recorded it would be
+    // exp(x) (1 + x): 1.5, 0 and 3 times as large here.
+    let want: Vec<f64> = xs.iter().map(|v: &f64| v.exp()).collect();
+    close(&x.grad(&g).unwrap().to_vec(), &want, 1e-12);
+    // The plain backend on its own: softmax rows of p p against the hand computation.
+    let p = Tensor::<CpuBackend<f32>, 2>::from_vec(vec![1.0f32, 2.0, 3.0, 4.0], [2, 2], &d);
+    let v = p.matmul(&p).softmax(1).to_vec();
+    // p p = [[7, 10], [15, 22]]: softmax row 0 = [1, e^3] / (1 + e^3).
+    let r0 = 1.0 / (1.0 + 3f64.exp());
+    assert!(
+        (v[0] as f64 - r0).abs() < 1e-6 && (v[1] as f64 - (1.0 - r0)).abs() < 1e-6,
+        "{v:?}"
+    );
 }
 
 #[test]

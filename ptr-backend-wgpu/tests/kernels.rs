@@ -395,13 +395,28 @@ fn elementwise_broadcast_casts_and_ints() {
     );
 }
 
+/// Ints are i32 on the GPU: a value outside that range panics with a message saying so. Without
+/// an adapter the test skips like the others (it used to fake the expected panic, which passed
+/// without running anything).
 #[test]
-#[should_panic(expected = "outside the i32 range")]
 fn ints_beyond_i32_are_rejected() {
     if !available_or_skip("i32 range test") {
-        panic!("outside the i32 range (skipped: no adapter)");
+        return;
     }
-    let _ = W::int_from_vec(vec![1 << 40], &[1], &D);
+    let err = std::panic::catch_unwind(|| W::int_from_vec(vec![1 << 40], &[1], &D))
+        .expect_err("an int beyond the i32 range was accepted");
+    let msg = err
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| err.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_default();
+    assert!(
+        msg.contains("outside the i32 range"),
+        "panic message: {msg:?}"
+    );
+    // In range: stored and read back exactly.
+    let ok = W::int_from_vec(vec![i32::MAX as i64, i32::MIN as i64], &[2], &D);
+    assert_eq!(W::int_to_vec(&ok), vec![i32::MAX as i64, i32::MIN as i64]);
 }
 
 #[test]

@@ -128,6 +128,41 @@ fn missing_current_state_extrapolates_from_the_last_valid_one() {
     );
 }
 
+/// The baseline's vehicle minADE at 3 s computed here from the tracks, independently of the
+/// metrics code (its submission format, 2 Hz subsampling and averaging): per vehicle to predict,
+/// the 10 Hz modes of `predict_track`; per mode the mean distance to the ground truth over the
+/// 2 Hz steps 0.5 s .. 3 s (10 Hz index 5 (i + 1) - 1, track step 10 + 5 (i + 1)) where it is
+/// valid; the minimum over the modes; the mean over the vehicles with a valid step.
+fn vehicle_min_ade_3s(path: &std::path::Path, baseline: Baseline) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for sc in ptr_models::scenario::read_scenarios(path).unwrap() {
+        let cur = sc.current_index();
+        for r in &sc.tracks_to_predict {
+            let tr = &sc.tracks[r.track_index as usize];
+            if tr.object_type != ObjectType::Vehicle {
+                continue;
+            }
+            let modes = predict_track(tr, cur, baseline).unwrap();
+            let ade = |pts: &[[f32; 2]]| {
+                let d: Vec<f64> = (1..=6)
+                    .filter(|k| tr.states[cur + 5 * k].valid)
+                    .map(|k| {
+                        let (p, g) = (pts[5 * k - 1], &tr.states[cur + 5 * k]);
+                        (p[0] as f64 - g.center_x).hypot(p[1] as f64 - g.center_y)
+                    })
+                    .collect();
+                (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64)
+            };
+            if let Some(best) = modes.iter().filter_map(|m| ade(&m.1)).reduce(f64::min) {
+                sum += best;
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 0, "no vehicle to predict in the real scenario");
+    sum / n as f64
+}
+
 #[test]
 fn baselines_on_the_real_scenario() {
     let Some(path) = require_fixture("womd/motion_data_one_scenario.tfrecord") else {
@@ -148,11 +183,10 @@ fn baselines_on_the_real_scenario() {
         };
         assert_eq!(set.predictions.len(), 3);
         // Written and read back, it evaluates to the same numbers.
-        let file =
-            std::env::temp_dir().join(format!("ptr_metrics_baseline_{}.binproto", baseline.name()));
+        let tmp = tempfile::tempdir().unwrap();
+        let file = tmp.path().join(format!("{}.binproto", baseline.name()));
         write_submission(&file, &sub).unwrap();
         let again = evaluate_submission(&glob, &read_submission(&file).unwrap(), false).unwrap();
-        let _ = std::fs::remove_file(&file);
         assert_eq!(again, eval.report);
         println!(
             "{}: {}",
@@ -160,7 +194,16 @@ fn baselines_on_the_real_scenario() {
             serde_json::to_string(&eval.report.average).unwrap()
         );
         let v = eval.report.get("TYPE_VEHICLE_5").unwrap();
-        assert!(v.min_ade > 0.0 && v.min_ade < 5.0, "{v:?}");
+        let want = vehicle_min_ade_3s(&path, baseline);
+        // The report rounds each value through f32 (as Waymo's does): agreement to f32
+        // precision, 2e-7 relative (measured: 3e-8 m at 1.75 m). A wrong step, mode or object
+        // set moves it by centimetres or more.
+        assert!(
+            (v.min_ade - want).abs() < 2e-7 * want,
+            "{} TYPE_VEHICLE_5 minADE {} vs {want} computed here",
+            baseline.name(),
+            v.min_ade
+        );
         let planning = eval.planning.unwrap();
         assert_eq!(planning.instances + eval.planning_skipped as u64, 7);
         println!(
