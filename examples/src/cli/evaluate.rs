@@ -73,14 +73,18 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
             },
             ..SampleConfig::default()
         };
-        let report = evaluate_mtr(&model, &scenarios, &sample, 8)?;
+        let ev = evaluate_mtr(&model, &scenarios, &sample, 8)?;
         eprintln!(
-            "evaluated MTR `{}` ({}) on {} scenarios",
+            "evaluated MTR `{}` ({}) on {} of {} scenarios",
             model.config.name,
             ckpt.display(),
+            ev.scored.len(),
             scenarios.len()
         );
-        serde_json::to_string_pretty(&report)?
+        for s in &ev.skipped {
+            eprintln!("skipped (could not be featurised) {s}");
+        }
+        serde_json::to_string_pretty(&ev.report)?
     } else if let Some(name) = &args.baseline {
         let baseline = Baseline::parse(name).ok_or_else(|| format!("unknown baseline {name}"))?;
         let eval = evaluate_baseline(
@@ -175,13 +179,13 @@ mod tests {
         ) else {
             return;
         };
-        let out = std::env::temp_dir().join("ptr_evaluate_cli_seed7.json");
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("seed7.json");
         let mut a = args(scen.to_str().unwrap());
         a.submission = vec![sub];
         a.output = Some(out.clone());
         run(a).unwrap();
         let ours = read_json(&out);
-        let _ = std::fs::remove_file(&out);
         let official = read_json(&official);
         for (name, metrics) in official.as_object().unwrap() {
             for (key, want) in metrics.as_object().unwrap() {
@@ -200,7 +204,8 @@ mod tests {
         let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else {
             return;
         };
-        let dir = std::env::temp_dir();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         let (sub, out1, out2) = (
             dir.join("ptr_evaluate_cli_cv.binproto"),
             dir.join("ptr_evaluate_cli_cv.json"),
@@ -217,9 +222,6 @@ mod tests {
         b.output = Some(out2.clone());
         run(b).unwrap();
         let (first, again) = (read_json(&out1), read_json(&out2));
-        for p in [&sub, &out1, &out2] {
-            let _ = std::fs::remove_file(p);
-        }
         assert_eq!(first["motion"], again);
         assert_eq!(first["planning"]["instances"], 7);
     }
@@ -234,9 +236,8 @@ mod tests {
         ) else {
             return;
         };
-        let dir =
-            std::env::temp_dir().join(format!("ptr_evaluate_cli_import_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("imported");
         crate::cli::import_mtr::run(crate::cli::import_mtr::Args {
             state_dict: w,
             config: "official-small".into(),
@@ -252,7 +253,6 @@ mod tests {
         a.output = Some(out.clone());
         run(a).unwrap();
         let m = read_json(&out);
-        let _ = std::fs::remove_dir_all(&dir);
         // The untrained oracle model predicts ~0 m trajectories: a miss on every moving agent.
         let mr = m["average"]["miss_rate"].as_f64().unwrap();
         assert!(mr.is_finite() && mr > 0.5, "{m}");
@@ -263,12 +263,12 @@ mod tests {
         let Some(scen) = require_fixture("womd/motion_data_one_scenario.tfrecord") else {
             return;
         };
-        let bad = std::env::temp_dir().join("ptr_evaluate_cli_corrupt.binproto");
+        let tmp = tempfile::tempdir().unwrap();
+        let bad = tmp.path().join("ptr_evaluate_cli_corrupt.binproto");
         std::fs::write(&bad, [0x0a, 0xff, 0xff, 0x01, 0x02]).unwrap();
         let mut a = args(scen.to_str().unwrap());
         a.submission = vec![bad.clone()];
         let err = run(a).unwrap_err().to_string();
-        let _ = std::fs::remove_file(&bad);
         assert!(err.contains("ptr_evaluate_cli_corrupt.binproto"), "{err}");
     }
 }

@@ -9,7 +9,7 @@
 //! own features (1-ulp input differences and two KNN near-ties move the decoder by up to 7.2 times
 //! the noise). Index tensors equal, NMS picks exact. Losses 1e-6 relative (seen 1.9e-7).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use ptr_core::record::{read_safetensors, TensorFile};
@@ -72,13 +72,6 @@ fn compare(got: &TensorFile, want: &TensorFile, factor: f64) {
     assert!(got.get("loss_evalbn.total").is_some(), "losses written");
 }
 
-fn tmp() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ptr-cli-official-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -93,7 +86,8 @@ fn features_import_forward_reproduce_official_mtr() {
         return;
     };
     let want = read_safetensors(&scene).unwrap();
-    let d = tmp();
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let d = tmp.path();
     let (inputs, run, out) = (
         d.join("in.safetensors"),
         d.join("run"),
@@ -163,5 +157,4 @@ fn features_import_forward_reproduce_official_mtr() {
         s(&out),
     ]);
     compare(&read_safetensors(&out).unwrap(), &want, 4.0);
-    let _ = std::fs::remove_dir_all(&d);
 }
