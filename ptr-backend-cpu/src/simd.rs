@@ -71,7 +71,8 @@ macro_rules! dispatch {
                 f()
             }
             match $crate::simd::level() {
-                // SAFETY: the CPU supports the wrapper's features (checked by `level`).
+                // SAFETY: the CPU supports the wrapper's features (`level` returns the detected
+                // level, or one `forced::with_level` checked with `supported`).
                 $crate::simd::Level::Avx512 => unsafe { wide512(|| $f($($arg),*)) },
                 // SAFETY: as above.
                 $crate::simd::Level::Avx2 => unsafe { wide256(|| $f($($arg),*)) },

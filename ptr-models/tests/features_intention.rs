@@ -73,9 +73,8 @@ fn per_type_and_per_command_sets_and_fallbacks() {
     // seeded: same result again
     assert_eq!(col.cluster(8, 3), ip);
     // JSON round trip, and a wrong-size file is rejected
-    let dir = std::env::temp_dir().join(format!("ptr_ip_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join("ip.json");
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let p = dir.path().join("ip.json");
     ip.save(&p).unwrap();
     assert_eq!(IntentionPoints::load(&p).unwrap(), ip);
     let mut bad = ip.clone();
@@ -85,7 +84,6 @@ fn per_type_and_per_command_sets_and_fallbacks() {
         .unwrap_err()
         .to_string()
         .contains("TYPE_VEHICLE"));
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

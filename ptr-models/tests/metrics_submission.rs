@@ -230,7 +230,7 @@ fn subsample_80_to_16() {
 /// The shards of one submission concatenate; shards of different types are an error.
 #[test]
 fn submission_shards_concatenate() {
-    let dir = std::env::temp_dir();
+    let dir = tempfile::tempdir().expect("temporary directory");
     let shard = |i: usize, t: SubmissionType| {
         let sub = MotionChallengeSubmission {
             submission_type: t as i32,
@@ -242,7 +242,7 @@ fn submission_shards_concatenate() {
             }],
             ..Default::default()
         };
-        let p = dir.join(format!("ptr_metrics_shard_{i}.binproto"));
+        let p = dir.path().join(format!("shard_{i}.binproto"));
         write_submission(&p, &sub).unwrap();
         p
     };
@@ -260,7 +260,4 @@ fn submission_shards_concatenate() {
     assert_eq!(ids, ["s0", "s1"]);
     let err = read_submissions(&paths).unwrap_err();
     assert!(matches!(err, SubmissionError::TypeMismatch { .. }), "{err}");
-    for p in paths {
-        let _ = std::fs::remove_file(p);
-    }
 }

@@ -13,10 +13,9 @@ fn set(n: usize, seed: u64) -> Vec<Scenario> {
     generate_dataset(&SynthConfig::default(), n, seed)
 }
 
-fn tmpdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ptr-synth-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A directory of the calling test's own, removed on drop.
+fn tmpdir() -> tempfile::TempDir {
+    tempfile::tempdir().expect("temporary directory")
 }
 
 #[test]
@@ -29,9 +28,10 @@ fn same_seed_same_scenario_and_bytes() {
     light.iter().for_each(|s| s.validate().unwrap());
     let n = |v: &[Scenario]| v.iter().map(|s| s.tracks.len()).sum::<usize>();
     assert!(n(&light) < n(&generate_dataset(&cfg, 8, 1)));
-    let (a, b) = (tmpdir("det-a"), tmpdir("det-b"));
-    let pa = write_dataset(&a, &cfg, 5, 3, 2).unwrap();
-    let pb = write_dataset(&b, &cfg, 5, 3, 2).unwrap();
+    let (ta, tb) = (tmpdir(), tmpdir());
+    let (a, b) = (ta.path(), tb.path());
+    let pa = write_dataset(a, &cfg, 5, 3, 2).unwrap();
+    let pb = write_dataset(b, &cfg, 5, 3, 2).unwrap();
     let names: Vec<String> = pa
         .iter()
         .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
@@ -58,15 +58,13 @@ fn same_seed_same_scenario_and_bytes() {
         .map(|s| s.unwrap())
         .collect();
     assert_eq!(read, generate_dataset(&cfg, 5, 3));
-    std::fs::remove_dir_all(&a).unwrap();
-    std::fs::remove_dir_all(&b).unwrap();
 }
 
 #[test]
 fn round_trip_is_lossless_and_shuffle_is_seeded() {
     let scenarios = set(6, 11);
-    let dir = tmpdir("rt");
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tmpdir();
+    let dir = tmp.path();
     for name in ["a.tfrecord", "b.tfrecord.gz"] {
         let p = dir.join(name);
         write_scenarios(&p, &scenarios).unwrap();
@@ -95,7 +93,6 @@ fn round_trip_is_lossless_and_shuffle_is_seeded() {
         (0..8).map(ids).any(|o| o != plain),
         "shuffle never changed the order"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -10,12 +10,6 @@ use ptr_models::viz::scene::{build_scene, PredictedModes, SceneOptions, Shape};
 use ptr_models::viz::style;
 use ptr_models::viz::svg::render_svg;
 
-fn out_dir() -> std::path::PathBuf {
-    std::env::var("PTR_VIZ_OUT")
-        .map(Into::into)
-        .unwrap_or_else(|_| std::env::temp_dir().join(format!("ptr_viz_{}", std::process::id())))
-}
-
 fn scene_with_everything() -> ptr_models::viz::Scene {
     let s = t_junction();
     let g = LaneGraph::new(&s);
@@ -77,12 +71,13 @@ fn png_pixels_and_svg_text() {
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert!(svg.matches("<polyline").count() + svg.matches("<polygon").count() > 20);
     assert!(svg.contains(">0</text>")); // SDC label
-    let dir = out_dir();
+                                        // `PTR_VIZ_OUT` keeps the pictures; otherwise they go to this test's own directory.
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let dir: std::path::PathBuf = std::env::var("PTR_VIZ_OUT")
+        .map(Into::into)
+        .unwrap_or_else(|_| tmp.path().to_path_buf());
     std::fs::create_dir_all(&dir).unwrap();
     ptr_models::viz::save(&scene, &dir.join("t_junction.png")).unwrap();
     ptr_models::viz::save(&scene, &dir.join("t_junction.svg")).unwrap();
     assert!(ptr_models::viz::save(&scene, &dir.join("t_junction.jpg")).is_err());
-    if std::env::var("PTR_VIZ_OUT").is_err() {
-        let _ = std::fs::remove_dir_all(&dir);
-    }
 }

@@ -3,16 +3,10 @@
 //! the record's offset (and the field where there is one); a shard with one bad record among good ones
 //! reads with the bad one skipped and counted.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use ptr_models::scenario::tfrecord::TfRecordWriter;
 use ptr_models::scenario::*;
-
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ptr-womd-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
 
 /// A small valid scenario: 2 tracks x 91 states.
 fn small(id: &str) -> Scenario {
@@ -84,6 +78,9 @@ fn assert_names(e: &ScenarioError, path: &Path, record: u64, offset: u64) {
 
 #[test]
 fn truncated_file() {
+    // This test's own directory (removed on drop).
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let tmp = |name: &str| dir.path().join(name);
     let rec = proto::encode_scenario(&small("a"));
     let bytes = framed(&[rec.clone(), rec.clone()]);
     let first_len = 16 + rec.len() as u64;
@@ -109,6 +106,9 @@ fn truncated_file() {
 
 #[test]
 fn flipped_bytes_give_crc_errors() {
+    // This test's own directory (removed on drop).
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let tmp = |name: &str| dir.path().join(name);
     let rec = proto::encode_scenario(&small("a"));
     let bytes = framed(&[rec.clone(), rec.clone()]);
     let second = 16 + rec.len();
@@ -150,6 +150,9 @@ fn flipped_bytes_give_crc_errors() {
 
 #[test]
 fn record_that_is_not_a_scenario() {
+    // This test's own directory (removed on drop).
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let tmp = |name: &str| dir.path().join(name);
     // Field 2 (tracks) with wire type 2 and a length running past the end: malformed protobuf.
     let p = tmp("not_scenario.tfrecord");
     std::fs::write(&p, framed(&[vec![0x12, 0x7f, 0x01, 0x02]])).unwrap();
@@ -181,6 +184,9 @@ fn record_that_is_not_a_scenario() {
 
 #[test]
 fn empty_file() {
+    // This test's own directory (removed on drop).
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let tmp = |name: &str| dir.path().join(name);
     let p = tmp("empty.tfrecord");
     std::fs::write(&p, b"").unwrap();
     let e = read_err(&p);
@@ -199,6 +205,9 @@ fn empty_file() {
 
 #[test]
 fn wrong_state_count_names_the_track() {
+    // This test's own directory (removed on drop).
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let tmp = |name: &str| dir.path().join(name);
     let mut s = small("a");
     s.tracks[1].states.pop();
     // The writer refuses it ...
@@ -242,6 +251,9 @@ fn wrong_state_count_names_the_track() {
 
 #[test]
 fn skip_bad_skips_and_counts() {
+    // This test's own directory (removed on drop).
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let tmp = |name: &str| dir.path().join(name);
     let recs: Vec<Vec<u8>> = (0..4)
         .map(|i| proto::encode_scenario(&small(&format!("s{i}"))))
         .collect();

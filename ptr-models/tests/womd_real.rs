@@ -121,12 +121,10 @@ fn real_scenario_round_trips() {
     let again = decode(&proto::encode_scenario(&first[0])).unwrap();
     assert_eq!(again, first[0]);
     // Through files, plain and gzip.
-    let dir = std::env::temp_dir().join(format!("ptr-womd-real-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = tempfile::tempdir().expect("temporary directory");
     for name in ["real.tfrecord", "real.tfrecord.gz"] {
-        let out = dir.join(name);
+        let out = dir.path().join(name);
         write_scenarios(&out, &first).unwrap();
         assert_eq!(read_scenarios(&out).unwrap(), first, "{name}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use ptr_backend_cpu::{CpuAutodiff, CpuBackend};
+use ptr_backend_cpu::CpuAutodiff;
 use ptr_core::optim::{AdamW, AdamWConfig};
 use ptr_core::record::{
     read_safetensors, write_safetensors, HostData, HostTensor, RecordError, TensorFile,
@@ -16,18 +16,20 @@ use ptr_models::models::mtr::checkpoint_io::{load_mtr_checkpoint, MtrCheckpointE
 use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig};
 use ptr_models::train::checkpoint::{load_checkpoint, save_checkpoint, TrainerState};
 
-type B = CpuBackend<f32>;
+/// One backend for every model here: each extra instantiation of the MTR costs compile time.
 type A = CpuAutodiff;
 
-/// A fresh run directory with one checkpoint of a `tiny` MTR; returns the `ckpt-*` directory.
-fn checkpoint(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ptr-ckpt-bad-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+/// A fresh run directory of the test's own (removed when the guard drops) with one checkpoint of
+/// a `tiny` MTR; returns the guard and the `ckpt-*` directory.
+fn checkpoint() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let dir = tmp.path();
     let cfg = MtrConfig::tiny();
     let model: Mtr<A> = cfg.init(IntentionTable::fan(16), &Default::default(), 3);
     let json = serde_json::to_string_pretty(&cfg).unwrap();
     let optim = AdamW::new(AdamWConfig::default());
-    save_checkpoint(&dir, &model, &optim, &TrainerState::new(1), &json).unwrap()
+    let ckpt = save_checkpoint(dir, &model, &optim, &TrainerState::new(1), &json).unwrap();
+    (tmp, ckpt)
 }
 
 fn points() -> IntentionPoints {
@@ -44,7 +46,7 @@ fn points() -> IntentionPoints {
     }
 }
 
-fn load_mtr(ckpt: &Path) -> Result<Mtr<B>, MtrCheckpointError> {
+fn load_mtr(ckpt: &Path) -> Result<Mtr<A>, MtrCheckpointError> {
     load_mtr_checkpoint(ckpt, Some(&points()))
 }
 
@@ -72,14 +74,14 @@ fn rename_key(v: &mut serde_json::Value, from: &str, to: &str) {
 
 #[test]
 fn good_checkpoint_loads() {
-    let ckpt = checkpoint("good");
+    let (_tmp, ckpt) = checkpoint();
     assert_eq!(load_mtr(&ckpt).unwrap().config, MtrConfig::tiny());
     assert_eq!(load_train(&ckpt).unwrap(), TrainerState::new(1));
 }
 
 #[test]
 fn misspelt_config_and_trainer_keys_are_errors() {
-    let ckpt = checkpoint("keys");
+    let (_tmp, ckpt) = checkpoint();
     edit_json(&ckpt.join("config.json"), |v| {
         rename_key(&mut v["decoder"], "nms_dist_thresh", "nms_dist_thres")
     });
@@ -110,7 +112,7 @@ fn poison(path: &Path, key: &str, value: f32) {
 
 #[test]
 fn non_finite_weights_are_errors_naming_the_tensor() {
-    let ckpt = checkpoint("nan");
+    let (_tmp, ckpt) = checkpoint();
     let weights = ckpt.join("model.safetensors");
     let key = read_safetensors(&weights)
         .unwrap()
@@ -141,7 +143,7 @@ fn non_finite_weights_are_errors_naming_the_tensor() {
 
 #[test]
 fn truncated_weights_are_an_error_naming_file_and_tensor() {
-    let ckpt = checkpoint("cut");
+    let (_tmp, ckpt) = checkpoint();
     let weights = ckpt.join("model.safetensors");
     let bytes = std::fs::read(&weights).unwrap();
     std::fs::write(&weights, &bytes[..bytes.len() - 10]).unwrap();
@@ -154,9 +156,8 @@ fn truncated_weights_are_an_error_naming_file_and_tensor() {
 
 #[test]
 fn optimiser_state_is_checked() {
-    let dir = std::env::temp_dir().join(format!("ptr-ckpt-bad-{}-optim", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("optim.safetensors");
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let path = tmp.path().join("optim.safetensors");
     let write = |config: &str, moment: f32| {
         let mut f = TensorFile::default();
         f.metadata.insert("optimizer".into(), "adamw".into());

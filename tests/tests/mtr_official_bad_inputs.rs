@@ -25,10 +25,14 @@ fn missing_or_misshaped_input_tensors_are_errors_naming_them() {
         "{e}"
     );
 
+    // `[b, no, 3]` with 2 coordinates instead of 3.
     let mut misshaped = f.clone();
+    let mut shape = o::shape(&f, "input.obj_trajs_last_pos");
+    *shape.last_mut().unwrap() = 2;
+    let n = shape.iter().product();
     misshaped.tensors.insert(
         "input.obj_trajs_last_pos".into(),
-        HostTensor::f32(vec![3, 55, 2], vec![0.0; 3 * 55 * 2]),
+        HostTensor::f32(shape, vec![0.0; n]),
     );
     let e = batch_from_official_tensors(&misshaped, path)
         .map(|_| ())

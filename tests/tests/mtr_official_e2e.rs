@@ -34,30 +34,31 @@ use support::official as o;
 
 type B = CpuBackend<f32>;
 
-const NO: usize = 55;
-const N: usize = 823;
-
-/// Our KNN on our positions against the fixture's `enc.knn_index_pair_token`: the rows whose
-/// neighbour sets differ must be near-ties; returns `(agent, token)` of those rows and of every
-/// token that has one of them as a neighbour (their layer-1 input changed).
+/// Our KNN on our positions against the fixture's `enc.knn_index_pair_token` `[b, n, k]`: the rows
+/// whose neighbour sets differ must be near-ties; returns `(agent, token)` of those rows and of
+/// every token that has one of them as a neighbour (their layer-1 input changed).
 fn knn_near_ties(input: &MtrInput<B>, f: &ptr_core::record::TensorFile) -> Vec<(usize, usize)> {
     use ptr_core::prelude::*;
     use ptr_models::models::mtr::encoder::any_valid;
+    let &[nb, n, k] = o::shape(f, "enc.knn_index_pair_token").as_slice() else {
+        panic!("enc.knn_index_pair_token: not [b, n, k]")
+    };
     let pos = Tensor::cat(&[input.obj_last_pos.clone(), input.map_center.clone()], 1);
+    assert_eq!(pos.dims()[..2], [nb, n], "our tokens vs the fixture's");
     let valid = BoolTensor::cat(&[any_valid(&input.obj_mask), any_valid(&input.map_mask)], 1);
-    let ours = ptr_core::nn::knn_neighbours(&pos, &valid, 16).to_vec();
+    let ours = ptr_core::nn::knn_neighbours(&pos, &valid, k).to_vec();
     let want = f.get("enc.knn_index_pair_token").unwrap().to_i64();
     let p = pos.to_vec_f64();
     let d2 = |s: usize, a: usize, b: i64| {
-        let (a, b) = ((s * N + a) * 3, (s * N + b as usize) * 3);
+        let (a, b) = ((s * n + a) * 3, (s * n + b as usize) * 3);
         (0..3).map(|c| (p[a + c] - p[b + c]).powi(2)).sum::<f64>()
     };
     let mut bad = Vec::new();
-    for r in 0..3 * N {
-        let (s, tok) = (r / N, r % N);
+    for r in 0..nb * n {
+        let (s, tok) = (r / n, r % n);
         let (mut a, mut b) = (
-            ours[r * 16..r * 16 + 16].to_vec(),
-            want[r * 16..r * 16 + 16].to_vec(),
+            ours[r * k..(r + 1) * k].to_vec(),
+            want[r * k..(r + 1) * k].to_vec(),
         );
         a.sort_unstable();
         b.sort_unstable();
@@ -81,13 +82,13 @@ fn knn_near_ties(input: &MtrInput<B>, f: &ptr_core::record::TensorFile) -> Vec<(
     }
     assert!(bad.len() <= 4, "{} KNN rows differ", bad.len());
     let mut affected = bad.clone();
-    for r in 0..3 * N {
-        let s = r / N;
-        if want[r * 16..r * 16 + 16]
+    for r in 0..nb * n {
+        let s = r / n;
+        if want[r * k..(r + 1) * k]
             .iter()
             .any(|&j| bad.contains(&(s, j as usize)))
         {
-            affected.push((s, r % N));
+            affected.push((s, r % n));
         }
     }
     affected
@@ -99,9 +100,8 @@ fn features_import_forward_give_official_predictions() {
     let Some(rec) = require_fixture(o::TFRECORD) else {
         return;
     };
-    let dir = std::env::temp_dir().join(format!("ptr-official-e2e-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::tempdir().expect("temporary directory");
+    let dir = tmp.path();
 
     let scen = read_scenarios(&rec).unwrap().remove(0);
     let cfg = MtrFeatureConfig {
@@ -130,15 +130,16 @@ fn features_import_forward_give_official_predictions() {
     let input = MtrInput::<B>::from_batch(&batch, &Default::default());
     let got = official_outputs(&model, &input);
     let affected = knn_near_ties(&input, &f);
-    for (name, off, tol) in [
-        ("enc.obj_feature", 0, 8.0 * 2.0e-6),
-        ("enc.map_feature", NO, 8.0 * 3.4e-6),
-    ] {
+    // Agent tokens come first, then the map tokens.
+    let no = o::shape(&f, "input.obj_trajs")[1];
+    for (name, off) in [("enc.obj_feature", 0), ("enc.map_feature", no)] {
+        let tol = 8.0 * o::noise_of(name);
         let (g, w) = (got[name].to_f64(), f.get(name).unwrap().to_f64());
-        let n = got[name].shape[1];
+        assert_eq!(got[name].shape, o::shape(&f, name), "{name}: shape");
+        let (n, d) = (got[name].shape[1], got[name].shape[2]);
         let mut dev = 0.0f64;
         for (i, (a, b)) in g.iter().zip(&w).enumerate() {
-            let (s, tok) = (i / (n * 64), off + (i / 64) % n);
+            let (s, tok) = (i / (n * d), off + (i / d) % n);
             if !affected.contains(&(s, tok)) {
                 dev = dev.max((a - b).abs());
             }
@@ -147,5 +148,4 @@ fn features_import_forward_give_official_predictions() {
         assert!(dev <= tol, "{name}: {dev}");
     }
     o::check_decoder(&got, &f, 16.0, true);
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -65,15 +65,12 @@ fn swapped_heads_fail() {
         })
         .collect();
     sd.tensors = swapped;
-    let p = std::env::temp_dir().join(format!(
-        "ptr-swapped-heads-{}.safetensors",
-        std::process::id()
-    ));
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let p = dir.path().join("swapped-heads.safetensors");
     write_safetensors(&p, &sd).unwrap();
     let got = run::<CpuBackend<f32>>(&f, &p);
-    let _ = std::fs::remove_file(&p);
     for name in ["dec.layer0.pred_trajs", "dec.layer0.pred_scores"] {
-        let noise = o::NOISE.iter().find(|(n, _)| *n == name).unwrap().1;
+        let noise = o::noise_of(name);
         let (dev, _) = o::max_dev(name, &got[name], f.get(name).unwrap());
         eprintln!(
             "{name} with swapped heads: {dev:.3e} = {:.0} x tolerance",

@@ -54,7 +54,7 @@ fn targets(f: &TensorFile) -> MtrTargets<B> {
 fn losses_of_stored_predictions_match_get_loss() {
     let Some((_, f)) = o::fixtures() else { return };
     let out = MtrOutput {
-        layers: (0..2)
+        layers: (0..o::decoder_layers(&f))
             .map(|l| LayerPrediction {
                 scores: t(&f, &format!("dec.layer{l}.pred_scores")),
                 trajs: t(&f, &format!("dec.layer{l}.pred_trajs")),

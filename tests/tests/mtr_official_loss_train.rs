@@ -26,7 +26,8 @@ fn train_mode_losses_of_our_forward_match_get_loss() {
     let mut cfg = MtrConfig::official_small();
     cfg.encoder.dropout = 0.0;
     cfg.decoder.dropout = 0.0;
-    let table = IntentionTable::from_points(&o::intention_points(&f), 64).unwrap();
+    let points = o::intention_points(&f);
+    let table = IntentionTable::from_points(&points, points.k).unwrap();
     let mut m: Mtr<F> = cfg.init(table, &Default::default(), 7);
     load_official_state_dict(&mut m, &w).expect("strict load");
     m.set_training(true);

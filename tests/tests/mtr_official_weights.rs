@@ -21,29 +21,39 @@ use support::official as o;
 type B = CpuBackend<f32>;
 
 fn fresh() -> Mtr<B> {
-    MtrConfig::official_small().init(IntentionTable::fan(64), &Default::default(), 7)
+    let cfg = MtrConfig::official_small();
+    let k = cfg.decoder.num_intention_points;
+    cfg.init(IntentionTable::fan(k), &Default::default(), 7)
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ptr-official-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A directory of the calling test's own, removed on drop.
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().expect("temporary directory")
 }
 
 #[test]
 fn official_state_dict_loads_strictly_and_exactly() {
     let Some((w, f)) = o::fixtures() else { return };
     let file = read_safetensors(&w).unwrap();
-    assert_eq!(file.tensors.len(), 354);
     let m = o::official_model::<B>(&w, &f);
     let cfg = MtrConfig::official_small();
-    assert_eq!(cfg.num_params(), 1_805_714);
-    assert_eq!(m.num_params(), 1_805_714);
-    assert_eq!(file.metadata["num_parameters"], "1805714");
+    let want: usize = file
+        .metadata
+        .get("num_parameters")
+        .and_then(|n| n.parse().ok())
+        .expect("weights metadata `num_parameters`");
+    assert_eq!(cfg.num_params(), want);
+    assert_eq!(m.num_params(), want);
     let ours = module_to_tensors::<B, _>(&m);
     let mapped = official_keymap().apply(file.tensors.clone(), &w).unwrap();
-    assert_eq!(ours.len(), 333);
+    // Every tensor of the file but the BatchNorm counters (which we drop).
+    let counters = file
+        .tensors
+        .keys()
+        .filter(|k| k.ends_with(".num_batches_tracked"))
+        .count();
+    assert!(counters > 0, "the file has BatchNorm counters");
+    assert_eq!(ours.len(), file.tensors.len() - counters);
     assert_eq!(
         ours.keys().collect::<Vec<_>>(),
         mapped.keys().collect::<Vec<_>>()
@@ -62,8 +72,8 @@ fn official_state_dict_loads_strictly_and_exactly() {
 }
 
 fn expect_mismatch(file: &TensorFile, what: &str, key: &str) {
-    let dir = tmp(what);
-    let p = dir.join("sd.safetensors");
+    let dir = tmp();
+    let p = dir.path().join("sd.safetensors");
     write_safetensors(&p, file).unwrap();
     let mut m = fresh();
     let before = module_to_tensors::<B, _>(&m);
@@ -100,24 +110,26 @@ fn missing_unused_or_misshaped_keys_are_errors() {
     expect_mismatch(&unused, "unused", "motion_vel_heads");
     let mut shape = file.clone();
     let bn = "context_encoder.map_polyline_encoder.mlps.1.running_var";
+    let n = o::shape(&file, bn)[0] + 1;
     shape
         .tensors
-        .insert(bn.into(), HostTensor::f32(vec![3], vec![1.0; 3]));
+        .insert(bn.into(), HostTensor::f32(vec![n], vec![1.0; n]));
     expect_mismatch(&shape, "shape", bn);
 }
 
 #[test]
 fn imported_checkpoint_loads_back() {
     let Some((w, f)) = o::fixtures() else { return };
-    let dir = tmp("import");
+    let tmp = tmp();
+    let dir = tmp.path();
     let points = o::intention_points(&f);
     let cfg = MtrConfig::official_small();
-    let ckpt = import_official_checkpoint::<CpuAutodiff>(&w, &cfg, &points, &dir).unwrap();
+    let ckpt = import_official_checkpoint::<CpuAutodiff>(&w, &cfg, &points, dir).unwrap();
     assert!(ckpt.join("model.safetensors").is_file() && ckpt.join("trainer.json").is_file());
     assert!(
         dir.join("intention_points.json").is_file() && dir.join("checkpoints/LATEST").is_file()
     );
-    let back: Mtr<B> = load_mtr_checkpoint(&dir, None).unwrap();
+    let back: Mtr<B> = load_mtr_checkpoint(dir, None).unwrap();
     assert_eq!(back.config, cfg);
     let want = o::official_model::<B>(&w, &f);
     assert_eq!(back.intention, want.intention);
@@ -129,14 +141,15 @@ fn imported_checkpoint_loads_back() {
     // The ckpt-* directory itself also loads (intention points two levels up).
     let again: Mtr<B> = load_mtr_checkpoint(&ckpt, None).unwrap();
     assert_eq!(module_to_tensors::<B, _>(&again), b);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `official-small` is the file's configuration: the nine overridden MODEL fields of the weights'
-/// `config_overrides` metadata, and the yaml's values for the rest (README section 2).
+/// `config_overrides` metadata, and the yaml's values for the rest (README section 2), which the
+/// scenario tensors' shapes carry too. The other official-MTR tests take their configuration from
+/// `official-small` and so, through this test, from the fixture.
 #[test]
 fn official_small_is_the_fixture_config() {
-    let Some((w, _)) = o::fixtures() else { return };
+    let Some((w, f)) = o::fixtures() else { return };
     let meta = read_safetensors(&w).unwrap().metadata;
     let ov: serde_json::Value = serde_json::from_str(&meta["config_overrides"]).unwrap();
     let c = MtrConfig::official_small();
@@ -197,6 +210,60 @@ fn official_small_is_the_fixture_config() {
         ([30.0, 0.0], 2.5)
     );
     assert_eq!((c.loss.cls, c.loss.reg, c.loss.vel), (1.0, 1.0, 0.5));
+    // The sizes of the scenario tensors (README 4) are the config's.
+    let dim = |key: &str, i: usize| o::shape(&f, key)[i];
+    let sizes = [
+        (
+            "decoder layers",
+            o::decoder_layers(&f),
+            d.num_decoder_layers,
+        ),
+        (
+            "queries",
+            dim("dec.layer0.pred_trajs", 1),
+            d.num_intention_points,
+        ),
+        (
+            "future frames",
+            dim("dec.layer0.pred_trajs", 2),
+            d.num_future_frames,
+        ),
+        ("modes", dim("out.pred_trajs", 1), d.num_motion_modes),
+        ("encoder width", dim("enc.obj_feature", 2), e.d_model),
+        (
+            "decoder width",
+            dim("dec.layer0.obj_query_feature", 2),
+            d.d_model,
+        ),
+        (
+            "map width",
+            dim("dec.layer0.map_query_feature", 2),
+            d.map_d_model,
+        ),
+        (
+            "collected polylines",
+            dim("dec.layer0.map_collected_idxs", 2),
+            d.num_base_map_polylines + d.num_waypoint_map_polylines,
+        ),
+        (
+            "neighbours",
+            dim("enc.knn_index_pair_token", 2),
+            e.num_of_attn_neighbors,
+        ),
+        (
+            "agent attributes",
+            dim("input.obj_trajs", 3),
+            e.num_input_attr_agent,
+        ),
+        (
+            "map attributes",
+            dim("input.map_polylines", 3),
+            e.num_input_attr_map,
+        ),
+    ];
+    for (what, fixture, ours) in sizes {
+        assert_eq!(fixture, ours, "{what}: fixture vs official-small");
+    }
     assert!(c.loss.official_cls_sum, "MTR sums the CE over agents");
     assert_eq!(MtrConfig::named("official-small"), Some(c));
 }

@@ -57,8 +57,8 @@ mod tests {
 
     #[test]
     fn synth_writes_named_shards_that_read_back() {
-        let out = std::env::temp_dir().join(format!("ptr-cli-synth-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
+        let tmp = tempfile::tempdir().expect("temporary directory");
+        let out = tmp.path().join("shards");
         run(Args {
             out: out.clone(),
             scenarios: 3,
@@ -93,6 +93,5 @@ mod tests {
             skip_bad: false,
         })
         .unwrap();
-        std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -60,30 +60,32 @@ pub fn case_meta(file: &TensorFile, case: &str) -> serde_json::Value {
         .unwrap_or(serde_json::Value::Null)
 }
 
-/// Metadata value `key` of fixture case `case` as a number; panics naming the case and the key
-/// when the case has no metadata, lacks the key or holds a non-number there.
+/// Metadata value `key` of fixture case `case` as a number; panics (at the caller) naming the case
+/// and the key when the case has no metadata, lacks the key or holds a non-number there.
 #[track_caller]
 pub fn meta_f64(file: &TensorFile, case: &str, key: &str) -> f64 {
     let meta = case_meta(file, case);
-    meta.get(key)
-        .unwrap_or_else(|| panic!("fixture case `{case}`: metadata lacks `{key}` (has {meta})"))
-        .as_f64()
-        .unwrap_or_else(|| {
-            panic!("fixture case `{case}`: metadata `{key}` is not a number ({meta})")
-        })
+    let Some(v) = meta.get(key) else {
+        panic!("fixture case `{case}`: metadata lacks `{key}` (has {meta})")
+    };
+    let Some(x) = v.as_f64() else {
+        panic!("fixture case `{case}`: metadata `{key}` = {v} is not a number")
+    };
+    x
 }
 
-/// Metadata value `key` of fixture case `case` as a size (a non-negative integer); panics naming
-/// the case and the key otherwise.
+/// Metadata value `key` of fixture case `case` as a size (a non-negative integer); panics (at the
+/// caller) naming the case and the key otherwise.
 #[track_caller]
 pub fn meta_usize(file: &TensorFile, case: &str, key: &str) -> usize {
     let meta = case_meta(file, case);
-    let v = meta
-        .get(key)
-        .unwrap_or_else(|| panic!("fixture case `{case}`: metadata lacks `{key}` (has {meta})"));
-    v.as_u64()
-        .unwrap_or_else(|| panic!("fixture case `{case}`: metadata `{key}` = {v} is not a size"))
-        as usize
+    let Some(v) = meta.get(key) else {
+        panic!("fixture case `{case}`: metadata lacks `{key}` (has {meta})")
+    };
+    let Some(n) = v.as_u64() else {
+        panic!("fixture case `{case}`: metadata `{key}` = {v} is not a size")
+    };
+    n as usize
 }
 
 /// Shape of fixture tensor `case.name`.

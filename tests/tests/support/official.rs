@@ -25,13 +25,23 @@ pub fn fixtures() -> Option<(PathBuf, TensorFile)> {
     Some((w, read_safetensors(&s).expect("scenario fixture reads")))
 }
 
-/// The official intention points (`const.intention_points.TYPE_*`, 64 per type).
+/// The official intention points (`const.intention_points.TYPE_*`, each `[k, 2]`; k = 64 here).
 pub fn intention_points(f: &TensorFile) -> IntentionPoints {
     let mut per_type = BTreeMap::new();
+    let mut k = None;
     for t in ["TYPE_VEHICLE", "TYPE_PEDESTRIAN", "TYPE_CYCLIST"] {
+        let key = format!("const.intention_points.{t}");
         let h = f
-            .get(&format!("const.intention_points.{t}"))
-            .unwrap_or_else(|| panic!("const.intention_points.{t}"));
+            .get(&key)
+            .unwrap_or_else(|| panic!("scenario fixture lacks `{key}`"));
+        let &[n, 2] = h.shape.as_slice() else {
+            panic!("{key}: shape {:?} is not [k, 2]", h.shape)
+        };
+        assert!(
+            k.is_none_or(|k| k == n),
+            "{key}: {n} points, the other types {k:?}"
+        );
+        k = Some(n);
         let v = h.to_f64();
         per_type.insert(
             t.to_string(),
@@ -41,7 +51,7 @@ pub fn intention_points(f: &TensorFile) -> IntentionPoints {
         );
     }
     IntentionPoints {
-        k: 64,
+        k: k.expect("three types"),
         per_type,
         per_vehicle_command: BTreeMap::new(),
     }
@@ -50,11 +60,30 @@ pub fn intention_points(f: &TensorFile) -> IntentionPoints {
 /// `official-small` with the fixture's weights (strict load) and intention points.
 pub fn official_model<B: Backend>(weights: &std::path::Path, f: &TensorFile) -> Mtr<B> {
     let cfg = MtrConfig::official_small();
-    let table = IntentionTable::from_points(&intention_points(f), 64).unwrap();
+    let points = intention_points(f);
+    let table = IntentionTable::from_points(&points, points.k).unwrap();
     // A different seed than the file's: every value must come from the file.
     let mut m: Mtr<B> = cfg.init(table, &B::Device::default(), 12345);
     load_official_state_dict(&mut m, weights).expect("strict load of the official state_dict");
     m
+}
+
+/// The number of decoder layers the scenario fixture holds (`dec.layer{l}.pred_trajs`, l = 0, 1, ..).
+pub fn decoder_layers(f: &TensorFile) -> usize {
+    let n = (0..)
+        .take_while(|l| f.get(&format!("dec.layer{l}.pred_trajs")).is_some())
+        .count();
+    assert!(n > 0, "scenario fixture lacks `dec.layer0.pred_trajs`");
+    n
+}
+
+/// Shape of tensor `key` of a fixture; panics naming the key when absent.
+#[track_caller]
+pub fn shape(f: &TensorFile, key: &str) -> Vec<usize> {
+    f.get(key)
+        .unwrap_or_else(|| panic!("fixture lacks `{key}`"))
+        .shape
+        .clone()
 }
 
 /// `max |got - want|` and `max |want|` of two tensors of the same shape.
@@ -111,7 +140,17 @@ pub const NOISE: &[(&str, f64)] = &[
     ("out.pred_trajs", 1.4e-7),
 ];
 
-/// Noise of `dec.layer1.pred_trajs` minus its mean over the queries (README 5).
+/// README 5's noise of tensor `name` (one of `NOISE`).
+#[track_caller]
+pub fn noise_of(name: &str) -> f64 {
+    NOISE
+        .iter()
+        .find(|(n, _)| *n == name)
+        .unwrap_or_else(|| panic!("no README-5 noise level for `{name}`"))
+        .1
+}
+
+/// Noise of the last layer's (`dec.layer1`) `pred_trajs` minus its mean over the queries (README 5).
 pub const CENTERED_NOISE: f64 = 1.5e-7;
 
 /// Our forward (official weights) on the fixture's own inputs.
@@ -154,17 +193,22 @@ fn top_by_logit(t: &HostTensor, n: usize) -> Vec<Vec<usize>> {
         .collect()
 }
 
-/// Our picks are the stored logits' top 6, except that picks whose stored logits lie within
-/// `tie` of each other may swap (and the 6th may be the 7th when those two are within `tie`).
-fn assert_picks_are_top6(got: &HostTensor, logits: &HostTensor, tie: f64, exact: bool) {
-    let want = top_by_logit(logits, 7);
+/// Our picks `[b, modes]` are the stored logits' top `modes` (6 here), except that picks whose
+/// stored logits lie within `tie` of each other may swap (and the last may be the next one when
+/// those two are within `tie`).
+fn assert_picks_are_top(got: &HostTensor, logits: &HostTensor, tie: f64, exact: bool) {
+    let modes = got.shape[1];
+    let want = top_by_logit(logits, modes + 1);
     let (b, k) = (logits.shape[0], logits.shape[1]);
     let lv = logits.to_f64();
     let g = got.to_i64();
     for i in 0..b {
-        let mine: Vec<usize> = g[i * 6..(i + 1) * 6].iter().map(|&v| v as usize).collect();
+        let mine: Vec<usize> = g[i * modes..(i + 1) * modes]
+            .iter()
+            .map(|&v| v as usize)
+            .collect();
         if exact {
-            assert_eq!(mine, want[i][..6], "agent {i}: NMS picks");
+            assert_eq!(mine, want[i][..modes], "agent {i}: NMS picks");
             continue;
         }
         for (r, &q) in mine.iter().enumerate() {
@@ -180,7 +224,7 @@ fn assert_picks_are_top6(got: &HostTensor, logits: &HostTensor, tie: f64, exact:
 }
 
 /// Asserts every compared tensor is within `factor` times its README-5 noise (see the forward
-/// test's doc), the index tensors equal, and the NMS picks the stored logits' top 6.
+/// test's doc), the index tensors equal, and the NMS picks the stored logits' top modes.
 pub fn check(got: &BTreeMap<String, HostTensor>, f: &TensorFile, factor: f64, exact_picks: bool) {
     for &(name, noise) in NOISE.iter().filter(|(n, _)| n.starts_with("enc.")) {
         assert_within(name, &got[name], f.get(name).unwrap(), factor * noise);
@@ -189,7 +233,7 @@ pub fn check(got: &BTreeMap<String, HostTensor>, f: &TensorFile, factor: f64, ex
 }
 
 /// The decoder and output part of [`check`] (every `dec.*` / `out.*` tensor of `NOISE`, indices,
-/// the query-specific part, NMS picks).
+/// the query-specific part of the last layer, NMS picks).
 pub fn check_decoder(
     got: &BTreeMap<String, HostTensor>,
     f: &TensorFile,
@@ -199,7 +243,8 @@ pub fn check_decoder(
     for &(name, noise) in NOISE.iter().filter(|(n, _)| !n.starts_with("enc.")) {
         assert_within(name, &got[name], f.get(name).unwrap(), factor * noise);
     }
-    for l in 0..2 {
+    let last = decoder_layers(f) - 1;
+    for l in 0..=last {
         let name = format!("dec.layer{l}.map_collected_idxs");
         assert_eq!(
             got[&name].to_i64(),
@@ -208,18 +253,20 @@ pub fn check_decoder(
         );
         eprintln!("{name}: equal");
     }
+    let trajs = format!("dec.layer{last}.pred_trajs");
     assert_within(
-        "dec.layer1.pred_trajs minus query mean",
-        &centered(&got["dec.layer1.pred_trajs"]),
-        &centered(f.get("dec.layer1.pred_trajs").unwrap()),
+        &format!("{trajs} minus query mean"),
+        &centered(&got[&trajs]),
+        &centered(f.get(&trajs).unwrap()),
         factor * CENTERED_NOISE,
     );
     // NMS: README 6, no suppression happens, the picks are the logit order.
-    let logits = f.get("dec.layer1.pred_scores").unwrap();
-    assert_picks_are_top6(
+    let scores = format!("dec.layer{last}.pred_scores");
+    let logit_noise = noise_of(&scores);
+    assert_picks_are_top(
         &got["out.selected_idxs"],
-        logits,
-        factor * 5.6e-8,
+        f.get(&scores).unwrap(),
+        factor * logit_noise,
         exact_picks,
     );
     let same = got["out.selected_idxs"].to_i64() == f.get("out.selected_idxs").unwrap().to_i64();

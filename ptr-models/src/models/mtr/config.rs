@@ -312,9 +312,8 @@ mod tests {
 
     /// Writes `v` to a fresh file and loads it as an `MtrConfig`.
     fn load_value(name: &str, v: &Value) -> Result<MtrConfig, RecordError> {
-        let dir = std::env::temp_dir().join(format!("ptr-mtr-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join(name);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(name);
         std::fs::write(&path, v.to_string()).unwrap();
         MtrConfig::load(&path)
     }
