@@ -23,7 +23,10 @@ use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::models::mtr::{Mtr, MtrConfig, MtrInput, MtrTargets};
 use ptr_models::scenario::{ObjectType, Scenario};
 use ptr_models::train::mtr::{headline_metrics, mtr_output_lr_groups};
-use ptr_models::train::{evaluate_mtr, BatchSource, MtrSource, TrainError, Trainer, TrainerConfig};
+use ptr_models::train::{
+    evaluate_mtr, BatchSource, Loaded, MtrBatchError, MtrSource, TrainContext, TrainError, Trainer,
+    TrainerConfig,
+};
 use support::mtr as s;
 
 type B = CpuAutodiff<f32>;
@@ -56,9 +59,47 @@ fn mean(v: &[(u64, f64)]) -> f64 {
     v.iter().map(|x| x.1).sum::<f64>() / v.len() as f64
 }
 
+/// Wraps a source and records the context of every `batches` call.
+struct Recording(MtrSource, std::sync::Mutex<Vec<TrainContext>>);
+
+impl BatchSource<MtrBatch> for Recording {
+    type Error = MtrBatchError;
+    fn num_batches(&self, epoch: u64) -> usize {
+        self.0.num_batches(epoch)
+    }
+    fn batches(
+        &self,
+        ctx: &TrainContext,
+        start: usize,
+    ) -> Box<dyn Iterator<Item = Result<Loaded<MtrBatch>, MtrBatchError>> + '_> {
+        self.1.lock().unwrap().push(*ctx);
+        self.0.batches(ctx, start)
+    }
+}
+
+fn recording(scenes: &[Scenario]) -> Recording {
+    Recording(source(scenes.to_vec(), 32, 2, 9), Default::default())
+}
+
+/// `(epoch, step, total_steps, progress)` of each recorded context.
+fn contexts(r: &Recording) -> Vec<(u64, u64, Option<u64>, f64)> {
+    let v = r.1.lock().unwrap();
+    v.iter()
+        .map(|c| (c.epoch, c.step, c.total_steps, c.progress))
+        .collect()
+}
+
+/// Also: the data source sees the training context of the step it serves, also after a resume;
+/// a scene that cannot be featurised is dropped from its batch and counted, and the count
+/// survives the resume.
 #[test]
 fn resume_continues_with_identical_losses() {
-    let scenes = s::scenes(6, 3);
+    let mut scenes = s::scenes(6, 3);
+    // Scene 5 cannot be featurised (no track of a type MTR predicts): its batch keeps its other
+    // scene, once per epoch.
+    for r in scenes[5].tracks_to_predict.clone() {
+        scenes[5].tracks[r.track_index as usize].object_type = ObjectType::Other;
+    }
     let sc = s::sample_config(32);
     let mut cfg = MtrConfig::tiny();
     // Dropout on, so the test also covers the per-step RNG re-seeding.
@@ -80,10 +121,11 @@ fn resume_continues_with_identical_losses() {
     let (full_tmp, part_tmp) = (tmpdir(), tmpdir());
     let (full_dir, part_dir) = (full_tmp.path(), part_tmp.path());
     let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(full_dir, None)).unwrap();
-    full.fit(&source(scenes.clone(), 32, 2, 9), &mut |_, _| {
-        Ok(BTreeMap::new())
-    })
-    .unwrap();
+    let rec = recording(&scenes);
+    full.fit(&rec, &mut |_, _| Ok(BTreeMap::new())).unwrap();
+    // Total 2 epochs x 3 batches; progress step / 6 (exact in binary: 3/6).
+    assert_eq!(contexts(&rec), [(0, 0, Some(6), 0.0), (1, 3, Some(6), 0.5)]);
+    assert_eq!(full.state.skipped_scenes, 2);
     let mut first =
         Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(part_dir, Some(4))).unwrap();
     first
@@ -118,34 +160,42 @@ fn resume_continues_with_identical_losses() {
     )
     .unwrap();
     assert_eq!((resumed.state.epoch, resumed.state.batch_in_epoch), (1, 1));
-    resumed
-        .fit(&source(scenes, 32, 2, 9), &mut |_, _| Ok(BTreeMap::new()))
-        .unwrap();
+    let rec = recording(&scenes);
+    resumed.fit(&rec, &mut |_, _| Ok(BTreeMap::new())).unwrap();
+    assert_eq!(contexts(&rec), [(1, 4, Some(6), 4.0 / 6.0)]);
     assert_eq!(full.losses.len(), 6);
     assert_eq!(resumed.losses, full.losses[4..].to_vec());
+    assert_eq!(resumed.state.skipped_scenes, full.state.skipped_scenes);
     let log = std::fs::read_to_string(part_dir.join("train.jsonl")).unwrap();
     assert!(log.lines().count() >= 6 && log.contains("\"loss\""));
+    let last: serde_json::Value = serde_json::from_str(log.lines().last().unwrap()).unwrap();
+    assert_eq!(last["skipped_scenes"].as_f64(), Some(2.0), "{log}");
 }
 
 /// Wraps a source and poisons one feature of batch `bad` with a NaN.
 struct Poisoned(MtrSource, usize);
 
 impl BatchSource<MtrBatch> for Poisoned {
+    type Error = MtrBatchError;
     fn num_batches(&self, epoch: u64) -> usize {
         self.0.num_batches(epoch)
     }
     fn batches(
         &self,
-        epoch: u64,
+        ctx: &TrainContext,
         start: usize,
-    ) -> Box<dyn Iterator<Item = Result<MtrBatch, String>> + '_> {
+    ) -> Box<dyn Iterator<Item = Result<Loaded<MtrBatch>, MtrBatchError>> + '_> {
         let bad = self.1;
-        Box::new(self.0.batches(epoch, start).enumerate().map(move |(i, b)| {
-            b.map(|mut b| {
+        Box::new(self.0.batches(ctx, start).enumerate().map(move |(i, b)| {
+            b.map(|mut l| {
                 if start + i == bad {
-                    b.obj_trajs.data.iter_mut().for_each(|v| *v = f32::NAN);
+                    l.batch
+                        .obj_trajs
+                        .data
+                        .iter_mut()
+                        .for_each(|v| *v = f32::NAN);
                 }
-                b
+                l
             })
         }))
     }
@@ -167,7 +217,9 @@ fn non_finite_loss_stops_and_names_the_batch() {
         ..TrainerConfig::default()
     };
     let src = Poisoned(source(scenes, 32, 1, 0), 1);
-    let first_batch_ids = src.0.batches(0, 1).next().unwrap().unwrap().scenario_ids;
+    let epoch0 = TrainContext::new(0, 0, 0, None);
+    let first_batch_ids = src.0.batches(&epoch0, 1).next().unwrap().unwrap();
+    let first_batch_ids = first_batch_ids.batch.scenario_ids;
     let mut t = Trainer::new(model, tcfg).unwrap();
     match t.fit(&src, &mut |_, _| Ok(BTreeMap::new())) {
         Err(TrainError::NonFinite {

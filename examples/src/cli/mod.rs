@@ -1,5 +1,6 @@
 //! Subcommands of the `ptr` binary (see `src/bin/ptr.rs`): one module per subcommand, each with
-//! `pub struct Args` (clap) and `pub fn run(Args) -> Result<(), Box<dyn Error>>`.
+//! `pub struct Args` (clap) and `pub fn run(Args) -> Result<(), Box<dyn Error>>`; and `train_args`,
+//! the flags the training examples share.
 
 pub mod cluster;
 pub mod evaluate;
@@ -10,4 +11,5 @@ pub mod info;
 pub mod inspect;
 pub mod synth;
 pub mod synth_stats;
+pub mod train_args;
 pub mod visualize;

@@ -1,7 +1,8 @@
 //! Runs the README's main job, `train_mtr --quick`, with a small budget (8 training scenes, 4
 //! steps, 6 held-out scenes; the same code path as the full `--quick` run, which takes minutes):
 //! exit status 0, the final JSON line's schema, and its constant-velocity metrics against the
-//! baseline evaluated here on the held-out shards the run wrote. Also the run's step log.
+//! baseline evaluated here on the held-out shards the run wrote. Also the run's step log, the
+//! skipped-scene counts and the plot of the log.
 //!
 //! The example binary is built by `cargo test` next to this test's directory
 //! (`target/<profile>/examples/train_mtr`); run alone (`--test cli`), cargo does not
@@ -79,7 +80,14 @@ fn train_mtr_quick_prints_the_metrics_of_model_and_baseline() {
         "miss_rate",
         "miss_rate_8s",
     ];
-    assert_eq!(keys(&v), ["constant_velocity", "headline", "model"]);
+    assert_eq!(
+        keys(&v),
+        ["constant_velocity", "headline", "model", "skipped_scenes"]
+    );
+    assert_eq!(keys(&v["skipped_scenes"]), ["eval", "train"]);
+    // Constant velocity below is evaluated on all 6 held-out scenes and must equal the run's,
+    // which is scored on the scenes the model was scored on: none may have been skipped.
+    assert_eq!(v["skipped_scenes"]["eval"].as_u64(), Some(0), "{v}");
     assert_eq!(keys(&v["model"]), metrics);
     assert_eq!(keys(&v["constant_velocity"]), metrics);
     assert_eq!(keys(&v["headline"]), ["constant_velocity", "model"]);
@@ -119,4 +127,25 @@ fn train_mtr_quick_prints_the_metrics_of_model_and_baseline() {
         .filter_map(|e| e["step"].as_u64())
         .collect();
     assert_eq!(steps.last(), Some(&4), "{log}");
+    // The training count in the JSON is the log's last (cumulative) one.
+    let last_train = log
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|e| e["kind"] == "train")
+        .next_back()
+        .unwrap();
+    assert_eq!(
+        v["skipped_scenes"]["train"].as_f64(),
+        last_train["skipped_scenes"].as_f64(),
+        "{log}"
+    );
+    // The plot of the log beside it: a PNG, one 320 x 200 panel per plotted scalar, 4 per row.
+    let png = std::fs::read(dir.join("train.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    assert_eq!(
+        width,
+        4 * 320,
+        "more than 4 panels expected (loss terms of every layer)"
+    );
 }

@@ -266,6 +266,16 @@ pub fn epoch_batches(n: usize, cfg: &LoaderConfig, epoch: u64) -> Vec<Vec<usize>
     out
 }
 
+/// The RNG of batch `b` of `epoch` under loader seed `seed` (featurisation's random choices): the one
+/// formula [`mtr_loader`] and `train::MtrSource` share, so both make the same batches.
+pub fn batch_rng(seed: u64, epoch: u64, b: usize) -> StdRng {
+    StdRng::seed_from_u64(
+        seed.wrapping_add(epoch << 32)
+            .wrapping_add(b as u64)
+            .wrapping_mul(0x2545_F491_4F6C_DD1D),
+    )
+}
+
 /// A prefetching loader of collated batches over in-memory scenarios for one epoch. Scenarios that fail
 /// featurisation (or have no center agent) are skipped and counted in the second tuple element; a batch
 /// whose scenarios all fail yields an error naming them.
@@ -278,11 +288,7 @@ pub fn mtr_loader(
     let batches = Arc::new(epoch_batches(scenarios.len(), cfg, epoch));
     let seed = cfg.seed;
     PrefetchLoader::new(batches.len(), cfg.workers, cfg.prefetch, move |b| {
-        let mut rng = StdRng::seed_from_u64(
-            seed.wrapping_add(epoch << 32)
-                .wrapping_add(b as u64)
-                .wrapping_mul(0x2545_F491_4F6C_DD1D),
-        );
+        let mut rng = batch_rng(seed, epoch, b);
         let mut samples = Vec::new();
         let mut skipped = Vec::new();
         for &i in &batches[b] {

@@ -9,6 +9,7 @@
 //! - `planning`: the open-loop planning metrics of GameFormer/DIPP
 //!   (`shared/reference/gameformer_dipp.md` section 2).
 //! - `baselines`: constant-velocity and constant-turn-rate predictors.
+//! - `table`: text tables of reports (a model against a baseline, per behaviour group).
 
 pub mod baselines;
 pub mod classify;
@@ -23,6 +24,7 @@ pub mod prediction;
 pub mod report;
 pub mod scenario_metrics;
 pub mod submission;
+pub mod table;
 
 pub use classify::{classify_track, TrajectoryType};
 pub use config::{MotionMetricsConfig, StepConfig};

@@ -14,8 +14,9 @@ use ptr_core::record::{load_module, parse_config, save_module, write_atomic};
 use serde::{Deserialize, Serialize};
 
 /// Where a run stands; with the seed it determines every later batch and dropout mask. Read back
-/// strictly (`trainer.json`: unknown keys are errors); only `evaluated_epochs` may be absent
-/// (checkpoints written before it existed had evaluated none).
+/// strictly (`trainer.json`: unknown keys are errors); only `evaluated_epochs` and
+/// `skipped_scenes` may be absent (checkpoints written before they existed: none evaluated, none
+/// counted).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainerState {
@@ -29,6 +30,9 @@ pub struct TrainerState {
     /// Epochs whose evaluation has run.
     #[serde(default)]
     pub evaluated_epochs: Vec<u64>,
+    /// Scenes the data source dropped from training batches so far (could not be featurised).
+    #[serde(default)]
+    pub skipped_scenes: u64,
 }
 
 impl TrainerState {
@@ -40,6 +44,7 @@ impl TrainerState {
             seed,
             scenes_seen: 0,
             evaluated_epochs: Vec::new(),
+            skipped_scenes: 0,
         }
     }
 }
@@ -177,12 +182,17 @@ mod tests {
         let mut st = TrainerState::new(5);
         st.step = 12;
         st.evaluated_epochs = vec![0];
+        st.skipped_scenes = 3;
         let good = serde_json::to_value(&st).unwrap();
         assert_eq!(parse(&good).unwrap(), st);
-        // Written before `evaluated_epochs` existed: none evaluated.
+        // Written before `evaluated_epochs` / `skipped_scenes` existed: none evaluated, none
+        // counted.
         let mut old = good.clone();
         old.as_object_mut().unwrap().remove("evaluated_epochs");
-        assert!(parse(&old).unwrap().evaluated_epochs.is_empty());
+        old.as_object_mut().unwrap().remove("skipped_scenes");
+        let old = parse(&old).unwrap();
+        assert!(old.evaluated_epochs.is_empty());
+        assert_eq!(old.skipped_scenes, 0);
 
         // A misspelt optional key beside the right ones would otherwise be dropped silently.
         let mut typo = good.clone();

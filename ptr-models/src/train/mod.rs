@@ -1,17 +1,41 @@
 //! Training (DESIGN.md section 8): one generic trainer ([`Trainer`], over any [`TrainModel`] on
-//! any autodiff backend and any [`BatchSource`]) with AdamW, MTR's step decay, global-norm
-//! clipping, progress lines, a JSONL log of every scalar, periodic evaluation, atomic checkpoints
-//! with exact resume, seeded determinism and a clear stop on a non-finite loss; and the MTR glue
-//! (`mtr`: the model's training step, the shuffled prefetching loader, WOMD-metric evaluation).
+//! any autodiff backend and any [`BatchSource`]) with AdamW, MTR's step decay or a cosine
+//! schedule, global-norm clipping, a progress bar, a JSONL log of every scalar (and its PNG plot),
+//! periodic evaluation, atomic checkpoints with exact resume, seeded determinism, a clear stop on
+//! a non-finite loss and counted skipped scenes; the [`TrainContext`] every loss term and the data
+//! source see; named training recipes; and what a training example needs besides:
+//!
+//! - `context`, `source`, `trainer`, `progress`, `log`, `checkpoint`, `plot`: the generic trainer;
+//! - `recipe`: named or file recipes (lr, warm-up, schedule, lr groups, batch, budgets);
+//! - `data`: the run's scenes (shards or a cached synthetic world) and the held-out split;
+//! - `intention`: the run's intention points, fitted, saved and loaded;
+//! - `mtr`, `mtr_eval`, `mtr_diagnostics`: MTR's training step and loader, prediction and WOMD
+//!   evaluation, and the picture and probe of a trained model.
 
 pub mod checkpoint;
+pub mod context;
+pub mod data;
+pub mod device;
+pub mod intention;
 pub mod log;
 pub mod mtr;
+pub mod mtr_diagnostics;
+pub mod mtr_eval;
+mod pixel_font;
+pub mod plot;
+mod progress;
+pub mod recipe;
+pub mod source;
 pub mod trainer;
 
 pub use checkpoint::{latest_checkpoint, CheckpointError, TrainerState};
+pub use context::TrainContext;
 pub use log::JsonlLog;
-pub use mtr::{evaluate_mtr, mtr_submission, predict_mtr, MtrEvaluation, MtrSource, SkippedScene};
-pub use trainer::{
-    BatchSource, LrGroup, StepOutcome, TrainError, TrainModel, Trainer, TrainerConfig,
+pub use mtr::{
+    evaluate_mtr, mtr_submission, predict_mtr, MtrBatchError, MtrEvalError, MtrEvaluation,
+    MtrSource,
 };
+pub use plot::plot_log;
+pub use recipe::{Recipe, RecipeError, Schedule};
+pub use source::{BatchSource, Loaded, SkippedScene};
+pub use trainer::{BoxError, LrGroup, StepOutcome, TrainError, TrainModel, Trainer, TrainerConfig};

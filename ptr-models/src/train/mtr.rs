@@ -1,45 +1,58 @@
-//! MTR glue for the trainer: the training step of [`Mtr`] (forward, MTR loss, hook losses), a
-//! shuffled, prefetching loader over in-memory scenarios ([`MtrSource`], built on the features'
-//! `PrefetchLoader` with the same per-batch seeding as `features::batch::mtr_loader`, plus a start
-//! offset for exact resume), prediction (eval mode, no graph) and evaluation with the WOMD metrics
-//! (which reports the scenes it scored and the ones it had to leave out).
+//! MTR glue for the trainer: the training step of [`Mtr`] (forward, MTR loss, the components'
+//! loss terms weighted as they say at the step's [`TrainContext`]), a shuffled, prefetching loader
+//! over in-memory scenarios ([`MtrSource`], built on the features' `PrefetchLoader` with the same
+//! per-batch RNG as `features::batch::mtr_loader` (`batch_rng`), plus a start offset for exact
+//! resume; scenes that fail featurisation are dropped from their batch and reported), and MTR's
+//! learning-rate groups. Prediction and evaluation: `mtr_eval.rs` (re-exported here).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use ptr_core::prelude::*;
-use rand::rngs::StdRng;
-use rand::SeedableRng;
 
-use super::trainer::{BatchSource, TrainModel};
-use crate::features::batch::{collate, epoch_batches, LoaderConfig, MtrBatch, PrefetchLoader};
+use super::context::TrainContext;
+use super::device::module_device;
+use super::source::{BatchSource, Loaded};
+use super::trainer::TrainModel;
+use crate::features::batch::{
+    batch_rng, collate, epoch_batches, LoaderConfig, MtrBatch, PrefetchLoader,
+};
 use crate::features::sample::{build_sample, SampleConfig};
 use crate::loss::mtr_loss;
-use crate::metrics::config::MotionMetricsConfig;
-use crate::metrics::evaluate::SubmissionEvaluator;
-use crate::metrics::submission::{
-    ChallengeScenarioPredictions, MotionChallengeSubmission, SubmissionType,
-};
-use crate::metrics::MotionMetricsReport;
-use crate::models::mtr::inference::final_predictions;
-use crate::models::mtr::{
-    to_submission, to_world, FinalPrediction, Mtr, MtrHooks, MtrInput, MtrTargets,
-};
+use crate::models::mtr::hooks::loss_view;
+use crate::models::mtr::{Mtr, MtrHooks, MtrInput, MtrTargets};
 use crate::scenario::Scenario;
+
+pub use super::mtr_eval::{
+    behaviour_group, behaviour_reports, behaviour_subsets, evaluate_mtr, headline_metrics,
+    mtr_submission, predict_mtr, predicted_modes, MtrEvalError, MtrEvaluation, PredictedBatches,
+};
+pub use super::source::SkippedScene;
 
 impl<B: AutodiffBackend, H: MtrHooks<B>> TrainModel<B> for Mtr<B, H> {
     type Batch = MtrBatch;
 
-    fn train_loss(&self, batch: &MtrBatch) -> (Tensor<B, 1>, BTreeMap<String, f64>) {
-        let device = B::Device::default();
+    fn train_loss(
+        &self,
+        batch: &MtrBatch,
+        ctx: &TrainContext,
+    ) -> (Tensor<B, 1>, BTreeMap<String, f64>) {
+        let device = module_device(self);
         let input = MtrInput::from_batch(batch, &device);
         let targets = MtrTargets::from_batch(batch, &device);
         let out = self.forward(&input);
         let mut l = mtr_loss(&out, &targets, &self.config.loss);
         let mut total = l.total;
-        for (name, t) in self.extensions.extra_losses(&input, &targets, &out) {
-            l.scalars.insert(name, t.scalar_f64());
-            total = total.add(&t);
+        let view = loss_view(&input, &targets, &out);
+        for term in self.extensions.losses(&view, ctx) {
+            l.scalars.insert(term.name.clone(), term.value.scalar_f64());
+            // A term scheduled off is left out of the total (not multiplied by 0: a NaN in a
+            // term that is off must not stop training).
+            if term.weight != 0.0 {
+                total = total.add(&term.value.mul_scalar(term.weight));
+            }
+            l.scalars
+                .insert(format!("{}/weight", term.name), term.weight);
         }
         l.scalars.insert("loss".into(), total.scalar_f64());
         l.scalars
@@ -69,9 +82,25 @@ impl<B: AutodiffBackend, H: MtrHooks<B>> TrainModel<B> for Mtr<B, H> {
     }
 }
 
+/// A batch none of whose scenes could be featurised.
+#[derive(Debug, thiserror::Error)]
+#[error("no scene of batch {batch} (epoch {epoch}) could be featurised: {}", list(.failures))]
+pub struct MtrBatchError {
+    pub epoch: u64,
+    pub batch: usize,
+    pub failures: Vec<SkippedScene>,
+}
+
+fn list(v: &[SkippedScene]) -> String {
+    v.iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Batches over in-memory scenarios: a seeded shuffle per epoch, featurised on worker threads.
-/// Scenes that fail featurisation are skipped (counted in `skipped`); a batch with none left is an
-/// error naming its scenes.
+/// Scenes that fail featurisation are dropped from their batch (listed in `Loaded::skipped`); a
+/// batch with none left is an [`MtrBatchError`] naming its scenes.
 pub struct MtrSource {
     pub scenarios: Arc<Vec<Scenario>>,
     pub sample: Arc<SampleConfig>,
@@ -88,7 +117,8 @@ impl MtrSource {
     }
 }
 
-/// The batch `b` of `epoch`, exactly as `features::batch::mtr_loader` makes it.
+/// The batch `b` of `epoch` (scenario indices `idx`), with the same RNG as
+/// `features::batch::mtr_loader`.
 fn make_batch(
     scenarios: &[Scenario],
     sample: &SampleConfig,
@@ -96,39 +126,45 @@ fn make_batch(
     seed: u64,
     epoch: u64,
     b: usize,
-) -> Result<MtrBatch, String> {
-    let mut rng = StdRng::seed_from_u64(
-        seed.wrapping_add(epoch << 32)
-            .wrapping_add(b as u64)
-            .wrapping_mul(0x2545_F491_4F6C_DD1D),
-    );
+) -> Result<Loaded<MtrBatch>, MtrBatchError> {
+    let mut rng = batch_rng(seed, epoch, b);
     let mut samples = Vec::new();
-    let mut errs = Vec::new();
+    let mut skipped = Vec::new();
     for &i in idx {
         match build_sample(&scenarios[i], sample, &mut rng) {
             Ok(s) => samples.push(s),
-            Err(e) => errs.push(e.to_string()),
+            Err(e) => skipped.push(SkippedScene {
+                scenario_id: scenarios[i].scenario_id.clone(),
+                reason: e.to_string(),
+            }),
         }
     }
     if samples.is_empty() {
-        return Err(format!(
-            "no scenario could be featurised: {}",
-            errs.join("; ")
-        ));
+        return Err(MtrBatchError {
+            epoch,
+            batch: b,
+            failures: skipped,
+        });
     }
-    Ok(collate(&samples))
+    Ok(Loaded {
+        batch: collate(&samples),
+        skipped,
+    })
 }
 
 impl BatchSource<MtrBatch> for MtrSource {
+    type Error = MtrBatchError;
+
     fn num_batches(&self, epoch: u64) -> usize {
         epoch_batches(self.scenarios.len(), &self.loader, epoch).len()
     }
 
     fn batches(
         &self,
-        epoch: u64,
+        ctx: &TrainContext,
         start: usize,
-    ) -> Box<dyn Iterator<Item = Result<MtrBatch, String>> + '_> {
+    ) -> Box<dyn Iterator<Item = Result<Loaded<MtrBatch>, MtrBatchError>> + '_> {
+        let epoch = ctx.epoch;
         let all = epoch_batches(self.scenarios.len(), &self.loader, epoch);
         let rest: Arc<Vec<Vec<usize>>> = Arc::new(all.into_iter().skip(start).collect());
         let (sc, sa, seed) = (
@@ -144,239 +180,6 @@ impl BatchSource<MtrBatch> for MtrSource {
             move |i| make_batch(&sc, &sa, &rest[i], seed, epoch, start + i),
         ))
     }
-}
-
-/// The pictures' form of one batch's predictions on `scenario` (viz): per center agent found among
-/// the scenario's tracks, its modes in the world frame with opacity by score relative to the best
-/// mode (softmax scores over 64 queries are small). Agents not found are left out.
-pub fn predicted_modes(
-    batch: &MtrBatch,
-    preds: &[FinalPrediction],
-    scenario: &Scenario,
-) -> Vec<crate::viz::PredictedModes> {
-    let sd = batch.center_objects_world.shape[1];
-    let mut out = Vec::new();
-    for (i, p) in preds.iter().enumerate() {
-        let st = &batch.center_objects_world.data[i * sd..(i + 1) * sd];
-        let Some(track) = scenario
-            .tracks
-            .iter()
-            .position(|t| t.id == batch.center_objects_id[i])
-        else {
-            continue;
-        };
-        let top = p
-            .modes
-            .iter()
-            .map(|m| m.0)
-            .fold(f32::MIN_POSITIVE, f32::max);
-        out.push(crate::viz::PredictedModes {
-            track_index: track,
-            trajectories: p
-                .modes
-                .iter()
-                .map(|(_, tr)| {
-                    tr.iter()
-                        .map(|&q| {
-                            let w = to_world(q, st[0], st[1], st[6]);
-                            (w[0] as f64, w[1] as f64)
-                        })
-                        .collect()
-                })
-                .collect(),
-            scores: p.modes.iter().map(|m| m.0 / top).collect(),
-        });
-    }
-    out
-}
-
-/// A scene left out of a prediction run: its id and why it could not be featurised.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SkippedScene {
-    pub scenario_id: String,
-    pub reason: String,
-}
-
-impl std::fmt::Display for SkippedScene {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.scenario_id, self.reason)
-    }
-}
-
-/// The batches of a prediction run with their final predictions.
-pub type PredictedBatches = Vec<(MtrBatch, Vec<FinalPrediction>)>;
-
-/// The model's predictions for `scenarios` (eval mode, no autodiff graph): per featurised batch the
-/// batch and its final predictions (6 modes, agent frame), the submission entries (world frame),
-/// and the scenes that could not be featurised (in input order, with the reason).
-pub fn predict_mtr<B: Backend, H: MtrHooks<B>>(
-    model: &Mtr<B, H>,
-    scenarios: &[Scenario],
-    sample: &SampleConfig,
-    batch_size: usize,
-) -> Result<
-    (
-        PredictedBatches,
-        Vec<ChallengeScenarioPredictions>,
-        Vec<SkippedScene>,
-    ),
-    String,
-> {
-    let mut m = model.clone();
-    m.set_training(false);
-    let device = B::Device::default();
-    let n_modes = m.config.decoder.num_motion_modes;
-    let thresh = m.config.decoder.nms_dist_thresh;
-    let mut rng = StdRng::seed_from_u64(0);
-    let mut out = Vec::new();
-    let mut entries = Vec::new();
-    let mut skipped = Vec::new();
-    for chunk in scenarios.chunks(batch_size.max(1)) {
-        let samples: Vec<_> = chunk
-            .iter()
-            .filter_map(|s| match build_sample(s, sample, &mut rng) {
-                Ok(x) => Some(x),
-                Err(e) => {
-                    skipped.push(SkippedScene {
-                        scenario_id: s.scenario_id.clone(),
-                        reason: e.to_string(),
-                    });
-                    None
-                }
-            })
-            .collect();
-        if samples.is_empty() {
-            continue;
-        }
-        let batch = collate(&samples);
-        let preds = no_grad(|| {
-            let input = MtrInput::from_batch(&batch, &device);
-            let o = m.forward(&input);
-            final_predictions(&o, n_modes, thresh)
-        });
-        entries.extend(to_submission(&batch, &preds).map_err(|e| e.to_string())?);
-        out.push((batch, preds));
-    }
-    Ok((out, entries, skipped))
-}
-
-/// A submission of the model's predictions (motion prediction, as the official format).
-pub fn mtr_submission(
-    entries: Vec<ChallengeScenarioPredictions>,
-    params: usize,
-) -> MotionChallengeSubmission {
-    MotionChallengeSubmission {
-        scenario_predictions: entries,
-        submission_type: SubmissionType::MotionPrediction as i32,
-        unique_method_name: "ptr-rs MTR".into(),
-        description: "MTR (Motion Transformer) reimplemented in ptr-rs".into(),
-        num_model_parameters: params.to_string(),
-        ..Default::default()
-    }
-}
-
-/// What [`evaluate_mtr`] scored: the report, the ids of the scenes it covers (input order) and the
-/// scenes left out because they could not be featurised, so that a caller comparing the model with
-/// a baseline can check (or restrict the baseline to) the same scenes.
-#[derive(Debug, Clone)]
-pub struct MtrEvaluation {
-    pub report: MotionMetricsReport,
-    pub scored: Vec<String>,
-    pub skipped: Vec<SkippedScene>,
-}
-
-/// WOMD motion metrics (challenge config) of the model on `scenarios`. A scene that cannot be
-/// featurised is left out and listed in `skipped`; every other scene must have a prediction for
-/// each of its tracks to predict (a missing scene or object is an error naming it).
-pub fn evaluate_mtr<B: Backend, H: MtrHooks<B>>(
-    model: &Mtr<B, H>,
-    scenarios: &[Scenario],
-    sample: &SampleConfig,
-    batch_size: usize,
-) -> Result<MtrEvaluation, String> {
-    let (_, entries, skipped) = predict_mtr(model, scenarios, sample, batch_size)?;
-    let left_out: std::collections::BTreeSet<&str> =
-        skipped.iter().map(|s| s.scenario_id.as_str()).collect();
-    let sub = mtr_submission(entries, model.num_params());
-    let mut ev = SubmissionEvaluator::new(MotionMetricsConfig::challenge(), &sub)
-        .map_err(|e| e.to_string())?;
-    let mut scored = Vec::new();
-    for s in scenarios
-        .iter()
-        .filter(|s| !left_out.contains(s.scenario_id.as_str()))
-    {
-        ev.add_scenario(s).map_err(|e| e.to_string())?;
-        scored.push(s.scenario_id.clone());
-    }
-    let report = ev.finish(false).map_err(|e| e.to_string())?;
-    Ok(MtrEvaluation {
-        report,
-        scored,
-        skipped,
-    })
-}
-
-/// The headline numbers of a report: the `average` minADE, minFDE and miss rate, and the 8 s ones
-/// (`*_15` breakdowns: the 15th 2 Hz step is 8 s) averaged over the object types present, as
-/// `min_ade`, `min_fde`, `miss_rate`, `min_ade_8s`, `miss_rate_8s`.
-pub fn headline_metrics(report: &MotionMetricsReport) -> BTreeMap<String, f64> {
-    let mut m = BTreeMap::new();
-    m.insert("min_ade".into(), report.average.min_ade);
-    m.insert("min_fde".into(), report.average.min_fde);
-    m.insert("miss_rate".into(), report.average.miss_rate);
-    let at8: Vec<_> = report
-        .breakdowns
-        .iter()
-        .filter(|(k, v)| k.ends_with("_15") && !v.is_empty())
-        .map(|(_, v)| v)
-        .collect();
-    let n = at8.len().max(1) as f64;
-    m.insert(
-        "min_ade_8s".into(),
-        at8.iter().map(|v| v.min_ade).sum::<f64>() / n,
-    );
-    m.insert(
-        "miss_rate_8s".into(),
-        at8.iter().map(|v| v.miss_rate).sum::<f64>() / n,
-    );
-    m
-}
-
-/// The behaviour group of a ground-truth track for the diagnostic breakdown: `stationary`,
-/// `straight` (Waymo's STRAIGHT, STRAIGHT_LEFT, STRAIGHT_RIGHT) or `turning` (the turns and
-/// U-turns), from Waymo's trajectory classifier (`metrics::classify_track`).
-pub fn behaviour_group(scenario: &Scenario, track: usize) -> Option<&'static str> {
-    use crate::metrics::TrajectoryType as T;
-    let t = crate::metrics::classify_track(scenario.current_index(), scenario.tracks.get(track)?)?;
-    Some(match t {
-        T::Stationary => "stationary",
-        T::Straight | T::StraightLeft | T::StraightRight => "straight",
-        _ => "turning",
-    })
-}
-
-/// `scenarios` split by the behaviour group of their tracks to predict: per group, copies of the
-/// scenes that have such tracks, with `tracks_to_predict` restricted to them (the metrics then
-/// cover only that group; `average` and the per-type breakdowns keep their meaning).
-pub fn behaviour_subsets(scenarios: &[Scenario]) -> BTreeMap<&'static str, Vec<Scenario>> {
-    let mut out: BTreeMap<&'static str, Vec<Scenario>> = BTreeMap::new();
-    for group in ["stationary", "straight", "turning"] {
-        let v: Vec<Scenario> = scenarios
-            .iter()
-            .filter_map(|s| {
-                let mut c = s.clone();
-                c.tracks_to_predict.retain(|r| {
-                    usize::try_from(r.track_index)
-                        .ok()
-                        .and_then(|i| behaviour_group(s, i))
-                        == Some(group)
-                });
-                (!c.tracks_to_predict.is_empty()).then_some(c)
-            })
-            .collect();
-        out.insert(group, v);
-    }
-    out
 }
 
 /// Parameter groups ([`TrainerConfig::lr_multipliers`](super::TrainerConfig)) that train the
@@ -407,4 +210,34 @@ pub fn mtr_output_lr_groups(
         .collect();
     g.push(group("motion_decoder.dense_future_head.6.".into()));
     g
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::synth::{generate_dataset, SynthConfig};
+    use crate::scenario::ObjectType;
+
+    /// A scene whose tracks to predict are all of a type MTR does not predict cannot be
+    /// featurised: it is dropped from its batch and named, the other scene is batched; a batch of
+    /// only such scenes is an error naming the batch and the scene.
+    #[test]
+    fn unfeaturisable_scenes_are_dropped_and_named() {
+        let mut scenes = generate_dataset(&SynthConfig::default(), 2, 40);
+        for r in scenes[1].tracks_to_predict.clone() {
+            scenes[1].tracks[r.track_index as usize].object_type = ObjectType::Other;
+        }
+        let bad = scenes[1].scenario_id.clone();
+        let sample = SampleConfig::default();
+        let b = make_batch(&scenes, &sample, &[0, 1], 0, 0, 0).unwrap();
+        assert_eq!(b.batch.scenario_ids, vec![scenes[0].scenario_id.clone()]);
+        assert_eq!(b.skipped.len(), 1, "{:?}", b.skipped);
+        assert_eq!(b.skipped[0].scenario_id, bad);
+        let e = make_batch(&scenes, &sample, &[1], 0, 3, 7).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("batch 7") && msg.contains("epoch 3") && msg.contains(&bad),
+            "{msg}"
+        );
+    }
 }

@@ -1,8 +1,11 @@
 //! The generic trainer (DESIGN.md section 8; MTR's `OPTIMIZATION`, `reference/mtr.md` 5.1):
 //! AdamW (lr 1e-4, weight decay 0.01), step decay by epoch (0.5 at epochs 22, 24, 26, 28, floor
-//! 0.01), global-norm clipping (1000), a progress line every `log_every` steps on stderr with the
-//! loss and scenes/s, a JSONL log of every scalar, evaluation every `eval_every` epochs, atomic
-//! checkpoints and exact resume.
+//! 0.01), global-norm clipping (1000), a progress bar on stderr (or a progress line every
+//! `log_every` steps when stderr is not a terminal; `progress.rs`) with the loss, learning rate and
+//! scenes/s, a JSONL log of every scalar, evaluation every `eval_every` epochs, atomic checkpoints
+//! and exact resume. Each step's [`TrainContext`] (epoch, step, progress over the run, step seed)
+//! reaches the model's loss and the data source. Scenes a source drops from a batch are counted
+//! (`skipped_scenes` in the log and the trainer state, which a checkpoint keeps).
 //!
 //! Determinism: the batch order of an epoch comes from `(seed, epoch)` (the loader), and before
 //! each step every dropout RNG of the model is re-seeded from `(seed, step)`, so nothing random
@@ -25,13 +28,21 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{
     latest_checkpoint, load_checkpoint, save_checkpoint, CheckpointError, TrainerState,
 };
+use super::context::TrainContext;
 use super::log::JsonlLog;
+use super::progress::{Progress, StepReport};
+use super::source::BatchSource;
 
 /// A model the trainer can train on backend `B` with batches of type `Batch`.
 pub trait TrainModel<B: AutodiffBackend>: AutodiffModule<B> + Clone {
     type Batch: Send + 'static;
-    /// The training loss of a batch (tracked) and the scalars to log.
-    fn train_loss(&self, batch: &Self::Batch) -> (Tensor<B, 1>, BTreeMap<String, f64>);
+    /// The training loss of a batch (tracked) and the scalars to log; `ctx` says where training
+    /// stands (for loss weights scheduled over progress).
+    fn train_loss(
+        &self,
+        batch: &Self::Batch,
+        ctx: &TrainContext,
+    ) -> (Tensor<B, 1>, BTreeMap<String, f64>);
     /// Re-seeds every RNG the forward pass uses (dropout).
     fn reseed(&mut self, seed: u64);
     /// Scenes in a batch (throughput).
@@ -40,14 +51,6 @@ pub trait TrainModel<B: AutodiffBackend>: AutodiffModule<B> + Clone {
     fn describe(batch: &Self::Batch) -> String;
     /// The model config as JSON (saved in checkpoints).
     fn config_json(&self) -> String;
-}
-
-/// Batches per epoch, deterministic given the epoch.
-pub trait BatchSource<T> {
-    fn num_batches(&self, epoch: u64) -> usize;
-    /// The batches of `epoch` from index `start` on (errors name the batch).
-    fn batches(&self, epoch: u64, start: usize)
-        -> Box<dyn Iterator<Item = Result<T, String>> + '_>;
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -154,16 +157,17 @@ pub enum TrainError {
         step: u64,
         batch_desc: String,
     },
-    #[error("epoch {epoch}, batch {batch}: {msg}")]
+    /// The data source could not make a batch (its error names the scenes).
+    #[error("epoch {epoch}, batch {batch}: {source}")]
     Data {
         epoch: u64,
         batch: usize,
-        msg: String,
+        source: BoxError,
     },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
-    #[error("evaluation after epoch {epoch}: {msg}")]
-    Eval { epoch: u64, msg: String },
+    #[error("evaluation after epoch {epoch}: {source}")]
+    Eval { epoch: u64, source: BoxError },
     #[error("log {path}: {source}")]
     Log {
         path: PathBuf,
@@ -339,8 +343,16 @@ impl<B: AutodiffBackend> LrGroups<B> {
     }
 }
 
+/// The error of a data source or an evaluation callback, kept whole (`source()` reaches it).
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Evaluation callback: the model and the epoch just finished; returns metrics to log.
-pub type EvalFn<'a, M> = dyn FnMut(&M, u64) -> Result<BTreeMap<String, f64>, String> + 'a;
+pub type EvalFn<'a, M> = dyn FnMut(&M, u64) -> Result<BTreeMap<String, f64>, BoxError> + 'a;
+
+/// Skipped scenes named one by one on the progress display per session; later ones are only
+/// counted (in the log and `TrainerState::skipped_scenes`), so a bad scene seen every epoch does
+/// not flood the output.
+const SKIPPED_SHOWN: usize = 10;
 
 pub struct Trainer<B: AutodiffBackend, M: TrainModel<B>> {
     pub model: M,
@@ -417,6 +429,19 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
         Ok(())
     }
 
+    /// One line on this session's training: steps, `scenes` in `seconds`, throughput, first and
+    /// last loss.
+    pub fn summary(&self, scenes: u64, seconds: f64) -> String {
+        let loss = |l: Option<&(u64, f64)>| l.map(|l| l.1).unwrap_or(f64::NAN);
+        format!(
+            "trained {} steps ({scenes} scenes) in {seconds:.1} s: {:.2} scenes/s; first loss {:.3}, last loss {:.3}",
+            self.losses.len(),
+            scenes as f64 / seconds.max(1e-9),
+            loss(self.losses.first()),
+            loss(self.losses.last()),
+        )
+    }
+
     /// Writes a checkpoint now (no-op without `out_dir`).
     pub fn checkpoint(&self) -> Result<Option<PathBuf>, TrainError> {
         match &self.config.out_dir {
@@ -431,15 +456,40 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
         }
     }
 
+    /// Steps this run takes when known: the smaller of `max_steps` and `epochs` times the batches
+    /// per epoch (the first epoch's count: a source's epochs differ at most by a dropped last batch).
+    pub fn total_steps<S: BatchSource<M::Batch>>(&self, data: &S) -> Option<u64> {
+        let by_epochs = self.config.epochs.checked_mul(data.num_batches(0) as u64);
+        match (self.config.max_steps, by_epochs) {
+            (Some(m), Some(e)) => Some(m.min(e)),
+            (m, e) => m.or(e),
+        }
+    }
+
     /// Trains until all epochs are done or a limit is hit.
     pub fn fit<S: BatchSource<M::Batch>>(
         &mut self,
         data: &S,
         eval: &mut EvalFn<'_, M>,
     ) -> Result<StepOutcome, TrainError> {
+        let total = self.total_steps(data);
+        let progress = Progress::new(self.config.progress, total, self.state.step);
+        let outcome = self.run(data, eval, total, &progress);
+        progress.finish();
+        outcome
+    }
+
+    fn run<S: BatchSource<M::Batch>>(
+        &mut self,
+        data: &S,
+        eval: &mut EvalFn<'_, M>,
+        total: Option<u64>,
+        progress: &Progress,
+    ) -> Result<StepOutcome, TrainError> {
         let start = Instant::now();
         let mut window = (Instant::now(), 0usize, 0u64);
         let mut stop = false;
+        let mut shown = 0usize;
         while self.state.epoch < self.config.epochs {
             // A run resumed at (or past) its step limit trains no further step.
             if self.config.max_steps.is_some_and(|m| self.state.step >= m) {
@@ -448,16 +498,29 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
             let epoch = self.state.epoch;
             let nb = data.num_batches(epoch);
             let first = self.state.batch_in_epoch;
-            for (off, item) in data.batches(epoch, first).enumerate() {
+            let first_ctx = TrainContext::new(self.state.seed, epoch, self.state.step, total);
+            for (off, item) in data.batches(&first_ctx, first).enumerate() {
                 let bi = first + off;
-                let batch = item.map_err(|msg| TrainError::Data {
+                let loaded = item.map_err(|e| TrainError::Data {
                     epoch,
                     batch: bi,
-                    msg,
+                    source: Box::new(e),
                 })?;
-                self.model
-                    .reseed(step_seed(self.state.seed, self.state.step));
-                let (loss, mut scalars) = self.model.train_loss(&batch);
+                let batch = loaded.batch;
+                for s in &loaded.skipped {
+                    if shown < SKIPPED_SHOWN {
+                        progress.line(&format!(
+                            "epoch {epoch}, batch {bi}: scene skipped (could not be featurised) {s}"
+                        ));
+                    }
+                    shown += 1;
+                }
+                if shown > SKIPPED_SHOWN && shown - loaded.skipped.len() <= SKIPPED_SHOWN {
+                    progress.line("further skipped scenes are only counted (skipped_scenes)");
+                }
+                let ctx = TrainContext::new(self.state.seed, epoch, self.state.step, total);
+                self.model.reseed(ctx.seed);
+                let (loss, mut scalars) = self.model.train_loss(&batch, &ctx);
                 let value = loss.scalar_f64();
                 let non_finite = |what, value| TrainError::NonFinite {
                     what,
@@ -484,7 +547,9 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 self.state.step += 1;
                 self.state.batch_in_epoch = bi + 1;
                 self.state.scenes_seen += scenes as u64;
+                self.state.skipped_scenes += loaded.skipped.len() as u64;
                 self.losses.push((self.state.step, value));
+                progress.tick(self.state.step);
                 window.1 += scenes;
                 window.2 += 1;
                 let every = self.config.log_every.max(1);
@@ -495,14 +560,18 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                     scalars.insert("grad_norm".into(), norm);
                     scalars.insert("scenes_per_s".into(), sps);
                     scalars.insert("seconds_per_step".into(), dt / window.2.max(1) as f64);
+                    scalars.insert("skipped_scenes".into(), self.state.skipped_scenes as f64);
                     self.write_log("train", &scalars)?;
-                    if self.config.progress {
-                        eprintln!(
-                            "epoch {epoch} [{}/{nb}] step {} loss {value:.4} lr {lr:.2e} |g| {norm:.1} {sps:.2} scenes/s",
-                            bi + 1,
-                            self.state.step
-                        );
-                    }
+                    progress.report(&StepReport {
+                        epoch,
+                        batch: bi + 1,
+                        num_batches: nb,
+                        step: self.state.step,
+                        loss: value,
+                        lr,
+                        grad_norm: norm,
+                        scenes_per_s: sps,
+                    });
                     window = (Instant::now(), 0, 0);
                 }
                 if self.config.checkpoint_every > 0
@@ -527,17 +596,15 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 if self.config.eval_every > 0
                     && (e.is_multiple_of(self.config.eval_every) || e == self.config.epochs)
                 {
-                    self.last_eval =
-                        eval(&self.model, e).map_err(|msg| TrainError::Eval { epoch: e, msg })?;
+                    self.last_eval = eval(&self.model, e)
+                        .map_err(|source| TrainError::Eval { epoch: e, source })?;
                     self.state.evaluated_epochs.push(e);
                     let m = self.last_eval.clone();
                     self.write_log("eval", &m)?;
-                    if self.config.progress {
-                        eprintln!(
-                            "eval after epoch {e}: {}",
-                            serde_json::to_string(&m).unwrap_or_default()
-                        );
-                    }
+                    progress.line(&format!(
+                        "eval after epoch {e}: {}",
+                        serde_json::to_string(&m).unwrap_or_default()
+                    ));
                 }
                 self.checkpoint()?;
             } else if stop {

@@ -1,0 +1,144 @@
+//! The command-line flags the training examples share (`train_mtr`; a `train_ptr` flattens them and
+//! adds its own): where the data and the run live, the recipe (`--recipe NAME|FILE`, see
+//! `ptr_models::train::recipe`) and the flags that override its fields, the model config.
+
+use std::error::Error;
+use std::path::PathBuf;
+
+use ptr_models::models::mtr::MtrConfig;
+use ptr_models::train::data::{run_data, DataError, RunData};
+use ptr_models::train::{Recipe, RecipeError, Schedule};
+
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    /// WOMD training shards (glob); default: a synthetic dataset.
+    #[arg(long)]
+    pub data: Option<String>,
+    /// Held-out shards (glob); default: the last 10 % of --data, or synthetic held-out scenes.
+    #[arg(long)]
+    pub val: Option<String>,
+    /// Model config: full, official-small, small, tiny or a JSON file (default: the recipe's).
+    #[arg(long)]
+    pub config: Option<String>,
+    /// Training recipe: quick, cpu, mtr or a JSON file of `Recipe` (default: cpu; quick with
+    /// --quick).
+    #[arg(long, conflicts_with = "quick")]
+    pub recipe: Option<String>,
+    /// Continue from a checkpoint directory (or a run's --out).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    #[arg(long, default_value = "target/train_mtr")]
+    pub out: PathBuf,
+    /// The `quick` recipe (tiny, 480 steps, about two minutes), ending with one JSON line of
+    /// average metrics.
+    #[arg(long)]
+    pub quick: bool,
+    #[arg(long)]
+    pub epochs: Option<u64>,
+    /// Sum the classification loss over the center agents as MTR's code does (default: mean).
+    #[arg(long)]
+    pub official_cls_sum: bool,
+    /// Weight of the classification loss (MTR: 1).
+    #[arg(long)]
+    pub cls_weight: Option<f64>,
+    /// Stop after this many optimizer steps (besides the time budget).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Training time budget in seconds.
+    #[arg(long)]
+    pub max_seconds: Option<f64>,
+    /// Synthetic training / held-out scenes.
+    #[arg(long)]
+    pub train_scenes: Option<usize>,
+    #[arg(long)]
+    pub val_scenes: Option<usize>,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    #[arg(long)]
+    pub lr: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Map polylines per center agent (MTR: 768; quick 48, cpu 64: a CPU step several times
+    /// cheaper than 256).
+    #[arg(long)]
+    pub polylines: Option<usize>,
+    /// Linear learning-rate warm-up steps.
+    #[arg(long)]
+    pub warmup: Option<u64>,
+    /// Cosine learning-rate decay over this many steps instead of the recipe's schedule.
+    #[arg(long)]
+    pub cosine_steps: Option<u64>,
+    /// Evaluate on (up to 40 of) the held-out scenes every this many epochs (0: never); the
+    /// headline metrics go to the JSONL log and stderr.
+    #[arg(long)]
+    pub eval_every: Option<u64>,
+    /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Learning-rate factor of the trajectory regressors' output layers (see
+    /// `train::mtr::mtr_output_lr_groups`; quick and cpu: 20, mtr: none).
+    #[arg(long)]
+    pub out_lr: Option<f64>,
+    /// Also print the held-out metrics of the model and constant velocity per behaviour
+    /// (stationary / straight / turning, Waymo's trajectory classifier) and object type.
+    #[arg(long)]
+    pub breakdown: bool,
+}
+
+impl TrainArgs {
+    /// The recipe named by `--recipe` (or `--quick`), with the flags that set its fields applied.
+    pub fn recipe(&self) -> Result<Recipe, RecipeError> {
+        let name = match (&self.recipe, self.quick) {
+            (Some(r), _) => r.as_str(),
+            (None, true) => "quick",
+            (None, false) => "cpu",
+        };
+        let mut r = Recipe::named_or_file(name)?;
+        fn set<T: Copy>(field: &mut T, flag: Option<T>) {
+            if let Some(v) = flag {
+                *field = v;
+            }
+        }
+        set(&mut r.epochs, self.epochs);
+        set(&mut r.train_scenes, self.train_scenes);
+        set(&mut r.val_scenes, self.val_scenes);
+        set(&mut r.batch_size, self.batch_size);
+        set(&mut r.lr, self.lr);
+        set(&mut r.polylines, self.polylines);
+        set(&mut r.warmup_steps, self.warmup);
+        set(&mut r.eval_every, self.eval_every);
+        r.max_steps = self.max_steps.or(r.max_steps);
+        r.max_seconds = self.max_seconds.or(r.max_seconds);
+        r.output_lr_factor = self.out_lr.or(r.output_lr_factor);
+        if let Some(steps) = self.cosine_steps {
+            let min_factor = match r.schedule {
+                Schedule::StepDecay { min_factor, .. } | Schedule::Cosine { min_factor, .. } => {
+                    min_factor
+                }
+            };
+            r.schedule = Schedule::Cosine { steps, min_factor };
+        }
+        Ok(r)
+    }
+
+    /// The run's scenes: `--data` / `--val`, or the recipe's numbers of synthetic scenes under
+    /// `--out` (seed `--seed`).
+    pub fn run_data(&self, recipe: &Recipe) -> Result<RunData, DataError> {
+        let (train, val) = (recipe.train_scenes, recipe.val_scenes);
+        let (data, held_out) = (self.data.as_deref(), self.val.as_deref());
+        run_data(data, held_out, &self.out, train, val, self.seed)
+    }
+
+    /// The model config of `--config` (else the recipe's) with the loss flags applied.
+    pub fn model_config(&self, recipe: &Recipe) -> Result<MtrConfig, Box<dyn Error>> {
+        let name = self.config.as_deref().unwrap_or(&recipe.model);
+        let mut cfg = MtrConfig::named_or_file(name).map_err(|e| format!("--config: {e}"))?;
+        if self.official_cls_sum {
+            cfg.loss.official_cls_sum = true;
+        }
+        if let Some(w) = self.cls_weight {
+            cfg.loss.cls = w;
+        }
+        Ok(cfg)
+    }
+}

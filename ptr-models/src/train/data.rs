@@ -1,0 +1,145 @@
+//! The scenes of a training run: WOMD shards by glob (every scene decoded into memory: the loader
+//! shuffles over the whole set, so use a glob of a few shards, not a whole split), or a synthetic
+//! world written once under the run's directory and reused, and the held-out split (the last 10 %
+//! of the training glob when no held-out glob is given).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::scenario::synth::{write_dataset, SynthConfig};
+use crate::scenario::{DatasetReader, Scenario, ScenarioError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// A record of the glob could not be read (the error names file and record).
+    #[error("{glob}: {source}")]
+    Read { glob: String, source: ScenarioError },
+    #[error("synthetic scenes in {}: {source}", dir.display())]
+    Synthetic { dir: PathBuf, source: ScenarioError },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Every scenario of the shards matching `glob`, in file order.
+pub fn load_glob(glob: &str) -> Result<Vec<Scenario>, DataError> {
+    let read = |source| DataError::Read {
+        glob: glob.into(),
+        source,
+    };
+    DatasetReader::open(glob)
+        .map_err(read)?
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(read)
+}
+
+/// `n` synthetic scenes (world seed `seed`) in `dir`: the shards already there when they hold
+/// exactly `n` scenes, else written anew. The second value says what happened (for the log).
+pub fn synthetic(dir: &Path, n: usize, seed: u64) -> Result<(Vec<Scenario>, String), DataError> {
+    let glob = format!("{}/*", dir.display());
+    if dir.is_dir() {
+        if let Ok(v) = load_glob(&glob) {
+            if v.len() == n {
+                return Ok((
+                    v,
+                    format!("reusing {n} synthetic scenes in {}", dir.display()),
+                ));
+            }
+        }
+        std::fs::remove_dir_all(dir).map_err(|source| DataError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    let t = Instant::now();
+    write_dataset(dir, &SynthConfig::default(), n, seed, 100).map_err(|source| {
+        DataError::Synthetic {
+            dir: dir.to_path_buf(),
+            source,
+        }
+    })?;
+    let note = format!(
+        "generated {n} synthetic scenes in {} ({:.1} s)",
+        dir.display(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok((load_glob(&glob)?, note))
+}
+
+/// Splits off the last 10 % of `scenes` (at least one, at most all) as held-out scenes.
+pub fn split_held_out(scenes: &mut Vec<Scenario>) -> Vec<Scenario> {
+    let k = (scenes.len() / 10).max(1).min(scenes.len());
+    scenes.split_off(scenes.len() - k)
+}
+
+/// The training and held-out scenes of a run, and what was done to get them (log lines, the last
+/// one the counts).
+pub struct RunData {
+    pub train: Vec<Scenario>,
+    pub val: Vec<Scenario>,
+    pub notes: Vec<String>,
+}
+
+/// With `data`: its scenes, held out from `val` or else the last 10 % of `data`. Without: the
+/// synthetic world under `out/synth_train` (`n_train` scenes, seed `seed`) and `out/synth_val`
+/// (`n_val`, another seed).
+pub fn run_data(
+    data: Option<&str>,
+    val: Option<&str>,
+    out: &Path,
+    n_train: usize,
+    n_val: usize,
+    seed: u64,
+) -> Result<RunData, DataError> {
+    let mut run = match data {
+        Some(g) => {
+            let mut train = load_glob(g)?;
+            let val = match val {
+                Some(v) => load_glob(v)?,
+                None => split_held_out(&mut train),
+            };
+            RunData {
+                train,
+                val,
+                notes: Vec::new(),
+            }
+        }
+        None => {
+            let (train, a) = synthetic(&out.join("synth_train"), n_train, seed)?;
+            let (val, b) = synthetic(&out.join("synth_val"), n_val, seed.wrapping_add(1_000_003))?;
+            RunData {
+                train,
+                val,
+                notes: vec![a, b],
+            }
+        }
+    };
+    let counts = format!(
+        "{} training scenes, {} held-out scenes",
+        run.train.len(),
+        run.val.len()
+    );
+    run.notes.push(counts);
+    Ok(run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::synth::generate_dataset;
+
+    #[test]
+    fn held_out_is_the_last_tenth_and_never_empty() {
+        let all = generate_dataset(&SynthConfig::light(), 23, 1);
+        let ids = |v: &[Scenario]| v.iter().map(|s| s.scenario_id.clone()).collect::<Vec<_>>();
+        let mut train = all.clone();
+        let val = split_held_out(&mut train);
+        assert_eq!((train.len(), val.len()), (21, 2));
+        assert_eq!(ids(&val), ids(&all[21..]));
+        let mut one = all[..1].to_vec();
+        assert_eq!(split_held_out(&mut one).len(), 1);
+        assert!(one.is_empty());
+    }
+}
