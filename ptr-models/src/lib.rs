@@ -5,6 +5,7 @@ pub mod layers;
 pub mod loss;
 pub mod metrics;
 pub mod models;
+pub mod planning;
 pub mod scenario;
 pub mod train;
 pub mod viz;

@@ -45,7 +45,11 @@ fn mtr_loss_matches_hand_computation() {
         &d,
     );
     let out = MtrOutput {
-        layers: vec![LayerPrediction { scores, trajs }],
+        layers: vec![LayerPrediction {
+            scores,
+            trajs,
+            extra: None,
+        }],
         dense_trajs: Tensor::from_vec(dense, [1, 2, 2, 7], &d),
         obj_valid: BoolTensor::from_vec(vec![true, false], [1, 2], &d),
         intention_points: points,

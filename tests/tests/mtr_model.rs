@@ -8,7 +8,8 @@ use ptr_backend_cpu::{CpuAutodiff, CpuBackend};
 use ptr_core::nn::{AutodiffModule, Module, Param, ParamVisitor, ParamVisitorMut};
 use ptr_core::prelude::*;
 use ptr_models::loss::mtr_loss;
-use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrHooks, MtrInput, MtrTargets};
+use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrInput, MtrTargets};
+use ptr_models::planning::PlanningComponent;
 use support::mtr as s;
 
 #[test]
@@ -125,7 +126,11 @@ impl<B: Backend> Module<B> for Defaults {
     fn visit<V: ParamVisitor<B>>(&self, _: &str, _: &mut V) {}
     fn visit_mut<V: ParamVisitorMut<B>>(&mut self, _: &str, _: &mut V) {}
 }
-impl<B: Backend> MtrHooks<B> for Defaults {}
+impl<B: Backend> PlanningComponent<B> for Defaults {
+    fn name(&self) -> &'static str {
+        "defaults"
+    }
+}
 
 #[test]
 fn hooks_that_enable_nothing_give_the_base_model_exactly() {

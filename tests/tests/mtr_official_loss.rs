@@ -58,6 +58,7 @@ fn losses_of_stored_predictions_match_get_loss() {
             .map(|l| LayerPrediction {
                 scores: t(&f, &format!("dec.layer{l}.pred_scores")),
                 trajs: t(&f, &format!("dec.layer{l}.pred_trajs")),
+                extra: None,
             })
             .collect(),
         dense_trajs: t(&f, "dec.pred_dense_trajs"),

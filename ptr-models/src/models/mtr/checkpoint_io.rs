@@ -90,8 +90,9 @@ pub fn import_official_checkpoint<B: AutodiffBackend>(
 }
 
 /// An MTR model from a checkpoint directory (a run directory, its `checkpoints/`, or one
-/// `ckpt-*`): the newest checkpoint's config (strict, `MtrConfig::load`) and weights (strict keys
-/// and shapes, finite values) and the run's intention points (`intention` overrides them).
+/// `ckpt-*`): the newest checkpoint's config (strict, `MtrConfig::load`, planning components
+/// included) and weights (strict keys and shapes, finite values) and the run's intention points
+/// (`intention` overrides them; the command component needs their `per_vehicle_command` sets).
 pub fn load_mtr_checkpoint<B: Backend>(
     dir: &Path,
     intention: Option<&IntentionPoints>,
@@ -124,7 +125,15 @@ pub fn load_mtr_checkpoint<B: Backend>(
             source,
         },
     )?;
-    let mut model: Mtr<B> = config.init(table, &B::Device::default(), 0);
+    // The config's planning components are built too (a checkpoint of MTR + components loads as
+    // that model); a bad component config is an error naming the config file and the component.
+    let config_path = ckpt.join("config.json");
+    let mut model: Mtr<B> = config
+        .try_init(table, &B::Device::default(), 0)
+        .map_err(|source| MtrCheckpointError::Intention {
+            path: config_path,
+            source,
+        })?;
     load_module(
         &mut model,
         ckpt.join("model.safetensors"),

@@ -14,6 +14,7 @@ use ptr_core::record::{load_config, RecordError};
 use serde::{Deserialize, Serialize};
 
 use crate::layers::DecoderLayerConfig;
+use crate::planning::ComponentsConfig;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -89,6 +90,9 @@ pub struct MtrConfig {
     pub decoder: MtrDecoderConfig,
     #[serde(default)]
     pub loss: MtrLossConfig,
+    /// Planning components (`crate::planning`), in order; absent or empty: the base MTR.
+    #[serde(default, skip_serializing_if = "ComponentsConfig::is_empty")]
+    pub components: ComponentsConfig,
 }
 
 impl MtrConfig {
@@ -125,6 +129,7 @@ impl MtrConfig {
                 num_intention_points: 64,
             },
             loss: MtrLossConfig::default(),
+            components: ComponentsConfig::default(),
         }
     }
 
@@ -235,7 +240,7 @@ impl MtrConfig {
         )
     }
 
-    /// The number of trainable parameters of the base model, from the layer shapes alone (no
+    /// The number of trainable parameters of the base model (components not counted), from the layer shapes alone (no
     /// allocation; equals `Mtr::num_params` of a model built from this config, which a test checks).
     pub fn num_params(&self) -> usize {
         let lin = |i: usize, o: usize| i * o + o;

@@ -1,8 +1,9 @@
 //! MTR's motion decoder (`reference/mtr.md` section 3, `mtr_decoder.py`):
 //! input projections (3.1), dense future prediction for every agent (3.2), 64 intention queries
-//! (3.3) and the decoder layers (3.4): agent branch, dynamic map collection, map branch, an
-//! optional extra branch (hooks), fusion MLP, per-layer GMM regression and score heads; the next
-//! layer's dynamic query center is this layer's predicted endpoint (not detached).
+//! (3.3) and the decoder layers (3.4): agent branch, dynamic map collection, map branch, the
+//! planning components' branch (when any), fusion MLP, per-layer GMM regression and score heads
+//! (with the components' extra channels after the 7 GMM ones); the next layer's dynamic query
+//! center is this layer's predicted endpoint (not detached).
 //! Parameter paths are the official state_dict names.
 
 use ptr_core::nn::{sine_embed, CrossKeys, Linear, LinearConfig, Mlp, MlpConfig};
@@ -11,9 +12,10 @@ use rand::rngs::StdRng;
 
 use super::config::MtrConfig;
 use super::encoder::{xy, EncodedScene};
-use super::hooks::{BranchInput, MtrHooks, QueryInit};
+use super::hooks::{center_agents, MtrHooks};
 use super::input::MtrInput;
 use crate::layers::{base_map_indices, collect_map_indices, merge_map_indices, DecoderLayer};
+use crate::planning::{BranchQuery, QueryInit};
 
 /// One decoder layer's predictions.
 #[derive(Clone, Debug)]
@@ -22,6 +24,8 @@ pub struct LayerPrediction<B: Backend> {
     pub scores: Tensor<B, 2>,
     /// `[b, k, f, 7]` `[mu_x, mu_y, log_std_x, log_std_y, rho, vx, vy]` (agent frame).
     pub trajs: Tensor<B, 4>,
+    /// `[b, k, f, e]` the planning components' extra head channels (None: e = 0).
+    pub extra: Option<Tensor<B, 4>>,
 }
 
 /// Everything the decoder predicts.
@@ -115,7 +119,15 @@ ptr_core::impl_module!(MtrDecoder {
 });
 
 impl<B: Backend> MtrDecoder<B> {
-    pub fn init(cfg: &MtrConfig, extra_width: usize, device: &B::Device, rng: &mut StdRng) -> Self {
+    /// `extra_width`: the components' branch width (fusion input); `head_channels`: their extra
+    /// per-step regression channels.
+    pub fn init(
+        cfg: &MtrConfig,
+        extra_width: usize,
+        head_channels: usize,
+        device: &B::Device,
+        rng: &mut StdRng,
+    ) -> Self {
         let de = cfg.encoder.d_model;
         let d = &cfg.decoder;
         let (dd, dm, nl, t) = (
@@ -156,7 +168,9 @@ impl<B: Backend> MtrDecoder<B> {
         let query_feature_fusion_layers = (0..nl)
             .map(|_| normed(2 * dd + dm + extra_width, &[dd, dd], rng))
             .collect();
-        let motion_reg_heads = (0..nl).map(|_| normed(dd, &[dd, dd, t * 7], rng)).collect();
+        let motion_reg_heads = (0..nl)
+            .map(|_| normed(dd, &[dd, dd, t * (7 + head_channels)], rng))
+            .collect();
         let motion_cls_heads = (0..nl).map(|_| normed(dd, &[dd, dd, 1], rng)).collect();
         MtrDecoder {
             in_proj_center_obj,
@@ -253,15 +267,15 @@ impl<B: Backend> MtrDecoder<B> {
 
         // 3.3 intention queries.
         let k = default_points.dims()[1];
+        let center_agents = center_agents(input);
         let init = hooks.init_queries(
-            input,
-            scene,
             QueryInit {
-                query_content: Tensor::zeros([b, k, dd], &device),
-                intention_points: default_points,
+                content: Tensor::zeros([b, k, dd], &device),
+                anchors: default_points,
             },
+            &center_agents,
         );
-        let points = init.intention_points;
+        let points = init.anchors;
         let intention_query = self.intention_query_mlps.forward(&sine_embed(&points, dd));
         if let Some(tr) = trace.as_deref_mut() {
             tr.intention_query = Some(intention_query.clone());
@@ -271,7 +285,7 @@ impl<B: Backend> MtrDecoder<B> {
             Some(l) => l.forward(&intention_query),
             None => intention_query.clone(),
         };
-        let mut query_content = init.query_content;
+        let mut query_content = init.content;
         let mut dynamic_center = points.clone();
 
         // Key positions and padding.
@@ -336,25 +350,35 @@ impl<B: Backend> MtrDecoder<B> {
                 CrossKeys::Indexed(&idx_t),
                 is_first,
             );
-            // Extra branch (hooks), then fusion.
+            // The components' branch, then fusion.
             let traced = trace.is_some().then(|| (obj_q.clone(), map_q.clone()));
             let mut parts = vec![center_k.clone(), obj_q, map_q];
-            if let Some(x) = hooks.extra_branch(&BranchInput {
-                layer: l,
-                query_content: &query_content,
-                intention_query: &intention_query,
-                dynamic_center: &dynamic_center,
-                scene,
-            }) {
-                parts.push(x);
+            if hooks.branch_width() > 0 {
+                if let Some(x) = hooks.branch(&BranchQuery {
+                    layer: l,
+                    content: &query_content,
+                    query_pos: &intention_query,
+                    dynamic_center: &dynamic_center,
+                    tokens: &scene.extra,
+                    center: center_agents,
+                }) {
+                    parts.push(x);
+                }
             }
             query_content = self.query_feature_fusion_layers[l].forward(&Tensor::cat(&parts, 2));
             let scores: Tensor<B, 2> = self.motion_cls_heads[l]
                 .forward(&query_content)
                 .reshape([b, k]);
-            let trajs: Tensor<B, 4> = self.motion_reg_heads[l]
-                .forward(&query_content)
-                .reshape([b, k, t, 7]);
+            let e = hooks.head_channels();
+            let reg: Tensor<B, 4> =
+                self.motion_reg_heads[l]
+                    .forward(&query_content)
+                    .reshape([b, k, t, 7 + e]);
+            let (trajs, extra) = if e == 0 {
+                (reg, None)
+            } else {
+                (reg.narrow(3, 0, 7), Some(reg.narrow(3, 7, e)))
+            };
             if let (Some(tr), Some((o, m))) = (trace.as_deref_mut(), traced) {
                 tr.layers.push(LayerTrace {
                     obj_query_feature: o,
@@ -367,7 +391,11 @@ impl<B: Backend> MtrDecoder<B> {
             dynamic_center = pred_xy.narrow(2, t - 1, 1).reshape([b, k, 2]);
             waypoints = pred_xy.to_vec_f32();
             wp_steps = t;
-            layers.push(LayerPrediction { scores, trajs });
+            layers.push(LayerPrediction {
+                scores,
+                trajs,
+                extra,
+            });
         }
         MtrOutput {
             layers,

@@ -2,7 +2,8 @@
 //! the agent histories (with the valid mask appended as a channel) and of the map polylines, then
 //! post-norm transformer layers with local attention over each token's k nearest tokens (3-D
 //! distance, same center-agent sample, itself included, computed once) and the sine embedding of
-//! the token xy added to queries and keys. Extra token sets (hooks) join the same attention.
+//! the token xy added to queries and keys. The planning components' token sets join the same
+//! attention, and their agent input channels the agent PointNet (`hooks.rs`).
 //! Parameter paths: `agent_polyline_encoder`, `map_polyline_encoder`, `self_attn_layers.{i}`.
 
 use ptr_core::nn::{
@@ -17,20 +18,14 @@ use super::config::MtrEncoderConfig;
 use super::input::MtrInput;
 use crate::layers::decoder_layer::reseed_dropout;
 
-/// A set of encoder tokens: features `[b, n, d]`, positions `[b, n, 3]`, validity `[b, n]`.
-#[derive(Clone, Debug)]
-pub struct TokenSet<B: Backend> {
-    pub feature: Tensor<B, 3>,
-    pub pos: Tensor<B, 3>,
-    pub valid: BoolTensor<B, 2>,
-}
+pub use crate::planning::TokenSet;
 
 /// The encoder's output (`reference/mtr.md` 2.5).
 #[derive(Clone, Debug)]
 pub struct EncodedScene<B: Backend> {
     pub obj: TokenSet<B>,
     pub map: TokenSet<B>,
-    /// Hook token sets, encoded, in the order given.
+    /// The components' token sets, encoded, in the order given.
     pub extra: Vec<TokenSet<B>>,
     /// `[b, d]` the center agents' features.
     pub center_objects_feature: Tensor<B, 2>,
@@ -52,9 +47,20 @@ ptr_core::impl_module!(MtrEncoder {
 
 impl MtrEncoderConfig {
     pub fn init<B: Backend>(&self, device: &B::Device, rng: &mut StdRng) -> MtrEncoder<B> {
+        self.init_with_agent_channels(0, device, rng)
+    }
+
+    /// With `extra` more input channels per agent and step (planning components' agent inputs,
+    /// after the mask channel).
+    pub fn init_with_agent_channels<B: Backend>(
+        &self,
+        extra: usize,
+        device: &B::Device,
+        rng: &mut StdRng,
+    ) -> MtrEncoder<B> {
         MtrEncoder {
             agent_polyline_encoder: PolylineEncoderConfig::new(
-                self.num_input_attr_agent + 1,
+                self.num_input_attr_agent + 1 + extra,
                 self.num_channel_in_mlp_agent,
                 self.num_layer_in_mlp_agent,
                 1,
@@ -103,10 +109,20 @@ impl<B: Backend> MtrEncoder<B> {
             .unwrap_or(0)
     }
 
-    pub fn forward(&self, input: &MtrInput<B>, extra: Vec<TokenSet<B>>) -> EncodedScene<B> {
+    /// `extra`: the components' token sets; `agent_channels`: their per-step agent inputs
+    /// `[b, no, t, c]`, appended after the mask channel.
+    pub fn forward(
+        &self,
+        input: &MtrInput<B>,
+        extra: Vec<TokenSet<B>>,
+        agent_channels: Option<Tensor<B, 4>>,
+    ) -> EncodedScene<B> {
         let [b, no, t, _] = input.obj_trajs.dims();
         let mask_ch: Tensor<B, 4> = input.obj_mask.float().reshape([b, no, t, 1]);
-        let obj_in = Tensor::cat(&[input.obj_trajs.clone(), mask_ch], 3);
+        let obj_in = match agent_channels {
+            None => Tensor::cat(&[input.obj_trajs.clone(), mask_ch], 3),
+            Some(c) => Tensor::cat(&[input.obj_trajs.clone(), mask_ch, c], 3),
+        };
         let obj_feat = self
             .agent_polyline_encoder
             .forward(&obj_in, &input.obj_mask);

@@ -27,7 +27,7 @@ pub struct MtrInput<B: Backend> {
     /// Index of each center agent along `no`.
     pub track_index_to_predict: Vec<usize>,
     pub center_types: Vec<ObjectType>,
-    /// PTR: each center agent's (visible) command.
+    /// PTR: each center agent's (visible) command; all `Unknown` when the batch has none.
     pub center_commands: Vec<Command>,
     /// PTR: reachable lanes `[b, nl, p, c]`, mask `[b, nl, p]`, centers `[b, nl, 3]`.
     pub reachable: Option<(Tensor<B, 4>, BoolTensor<B, 3>, Tensor<B, 3>)>,
@@ -108,7 +108,11 @@ impl<B: Backend> MtrInput<B> {
             map_center: float(&batch.map_polylines_center, "map_polylines_center", device),
             track_index_to_predict: batch.track_index_to_predict.clone(),
             center_types: batch.center_objects_type.clone(),
-            center_commands: batch.center_commands.clone(),
+            center_commands: if batch.center_commands.len() == b {
+                batch.center_commands.clone()
+            } else {
+                vec![Command::Unknown; b]
+            },
             reachable,
             map_center_xy_host: xy,
             map_valid_host: valid,

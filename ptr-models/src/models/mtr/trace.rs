@@ -71,7 +71,7 @@ pub fn official_outputs<B: Backend>(
     let mut m = model.clone();
     m.set_training(false);
     no_grad(|| {
-        let scene = m.context_encoder.forward(input, Vec::new());
+        let scene = m.encode(input);
         let points = m
             .intention
             .tensor(&input.center_types, &scene.center_objects_feature.device());

@@ -1,0 +1,464 @@
+//! The planning-component layer on MTR (`ptr_models::planning`, issue 15):
+//! - no components is MTR bit for bit on the official-small fixture (forward, every loss scalar,
+//!   every gradient), and an inert command component (zero embedding, per-type anchors) adds
+//!   exactly nothing;
+//! - each command strategy (preset, one-hot, MLP) changes the output, takes the command-specific
+//!   anchors, sends gradients through every seam it uses, and trains;
+//! - two components compose (commands + collision loss, the collision term entering the total
+//!   only from its scheduled progress);
+//! - a checkpoint of MTR + commands loads as that model and predicts identically;
+//! - bad component configs are errors naming the component and the field.
+
+mod support;
+
+use std::collections::BTreeMap;
+
+use ptr_backend_cpu::{CpuAutodiff, CpuBackend};
+use ptr_core::nn::{AutodiffModule, Module, ParamVisitorMut};
+use ptr_core::prelude::*;
+use ptr_core::record::{load_module, LoadOptions};
+use ptr_models::features::batch::MtrBatch;
+use ptr_models::features::sample::SampleConfig;
+use ptr_models::features::{Command, CommandConfig};
+use ptr_models::loss::mtr_loss;
+use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
+use ptr_models::models::mtr::official::{batch_from_official_tensors, official_keymap};
+use ptr_models::models::mtr::{
+    IntentionTable, Mtr, MtrConfig, MtrInput, MtrOutput, MtrTargets, NoHooks,
+};
+use ptr_models::planning::{
+    CollisionConfig, CommandStrategy, CommandsConfig, ComponentConfig, ComponentsConfig, LossWeight,
+};
+use ptr_models::scenario::ObjectType;
+use ptr_models::train::checkpoint::{save_checkpoint, TrainerState};
+use ptr_models::train::{TrainContext, TrainModel};
+use support::mtr as s;
+use support::official as o;
+
+type A = CpuAutodiff<f32>;
+
+fn host(t: &Tensor<A, 4>) -> Vec<f32> {
+    t.to_vec_f32()
+}
+
+/// Every output tensor of two forwards, bit for bit.
+fn assert_same_output(a: &MtrOutput<A>, b: &MtrOutput<A>, what: &str) {
+    assert_eq!(a.layers.len(), b.layers.len(), "{what}: layers");
+    for (l, (x, y)) in a.layers.iter().zip(&b.layers).enumerate() {
+        assert_eq!(host(&x.trajs), host(&y.trajs), "{what}: layer {l} trajs");
+        assert_eq!(
+            x.scores.to_vec_f32(),
+            y.scores.to_vec_f32(),
+            "{what}: layer {l} scores"
+        );
+        assert!(
+            x.extra.is_none() && y.extra.is_none(),
+            "{what}: extra channels"
+        );
+    }
+    assert_eq!(host(&a.dense_trajs), host(&b.dense_trajs), "{what}: dense");
+    assert_eq!(
+        a.intention_points.to_vec_f32(),
+        b.intention_points.to_vec_f32(),
+        "{what}: anchors"
+    );
+}
+
+fn zero_context() -> TrainContext {
+    TrainContext::new(0, 0, 0, None)
+}
+
+/// Official-small in train mode with dropout 0 (BatchNorm on this batch's statistics), once with
+/// an empty component list and once with no component type at all: the forward, every MTR loss
+/// scalar and the gradient of every parameter are identical.
+#[test]
+fn no_components_is_mtr_bit_for_bit_on_the_official_fixture() {
+    let Some((w, f)) = o::fixtures() else { return };
+    let mut cfg = MtrConfig::official_small();
+    cfg.encoder.dropout = 0.0;
+    cfg.decoder.dropout = 0.0;
+    let points = o::intention_points(&f);
+    let table = IntentionTable::from_points(&points, points.k).unwrap();
+    let dev = Default::default();
+    let mut with: Mtr<A> = cfg.init(table.clone(), &dev, 7);
+    let mut plain: Mtr<A, NoHooks> = cfg.init_with(NoHooks, table, &dev, 7);
+    load_module(&mut with, &w, &official_keymap(), LoadOptions::strict()).unwrap();
+    load_module(&mut plain, &w, &official_keymap(), LoadOptions::strict()).unwrap();
+    assert!(with.extensions.is_empty());
+    let (with, plain) = (with.require_grad().train(), plain.require_grad().train());
+    let batch = batch_from_official_tensors(&f, std::path::Path::new(o::SCENE)).unwrap();
+    let input = MtrInput::<A>::from_batch(&batch, &dev);
+    let targets = MtrTargets::from_batch(&batch, &dev);
+    let (oa, ob) = (with.forward(&input), plain.forward(&input));
+    assert_same_output(&oa, &ob, "empty components vs none");
+    let (la, lb) = (
+        mtr_loss(&oa, &targets, &with.config.loss),
+        mtr_loss(&ob, &targets, &plain.config.loss),
+    );
+    assert_eq!(la.scalars, lb.scalars);
+    assert!(with
+        .component_losses(&input, &targets, &oa, &zero_context())
+        .is_empty());
+    let (ga, gb) = (la.total.backward(), lb.total.backward());
+    let (ha, hb) = (with.grads_host(&ga), plain.grads_host(&gb));
+    assert_eq!(ha.len(), hb.len());
+    let mut nonzero = 0;
+    for ((pa, a), (pb, b)) in ha.iter().zip(&hb) {
+        assert_eq!(pa, pb);
+        assert_eq!(a, b, "gradient of {pa}");
+        nonzero += usize::from(a.as_ref().is_some_and(|g| g.iter().any(|&v| v != 0.0)));
+    }
+    // Not vacuous: most parameters have a gradient (MTR's dead set is small, `mtr_model.rs`).
+    assert!(
+        nonzero > ha.len() / 2,
+        "{nonzero} of {} gradients non-zero",
+        ha.len()
+    );
+}
+
+/// Synthetic scenes with commands (all visible) and intention points with command sets.
+fn command_data() -> (MtrBatch, IntentionTable, SampleConfig) {
+    let scenes = s::scenes(6, 41);
+    let mut sc = s::sample_config(32);
+    sc.commands = Some(CommandConfig::default());
+    let batch = s::batch(&scenes, &sc);
+    let table = s::intention(&scenes, &sc, 16);
+    (batch, table, sc)
+}
+
+fn with_components(list: Vec<ComponentConfig>) -> MtrConfig {
+    let mut cfg = MtrConfig::tiny();
+    cfg.components = ComponentsConfig(list);
+    cfg
+}
+
+/// Zeroes every parameter under `prefix`.
+fn zero_params<B: Backend, M: Module<B>>(m: &mut M, prefix: &str) -> usize {
+    struct Z<'a>(&'a str, usize);
+    impl<B: Backend> ParamVisitorMut<B> for Z<'_> {
+        fn param<const D: usize>(&mut self, path: &str, p: &mut ptr_core::nn::Param<B, D>) {
+            if path.starts_with(self.0) {
+                self.1 += 1;
+                p.set(p.val().zeros_like());
+            }
+        }
+    }
+    let mut z = Z(prefix, 0);
+    m.visit_mut("", &mut z);
+    z.1
+}
+
+/// A command component with a zero embedding and per-type anchors adds exactly zero to MTR's
+/// query content: the same outputs as MTR built from the same seed (the components draw their
+/// parameters from a stream of their own, so the base parameters are equal).
+#[test]
+fn an_inert_command_component_changes_nothing() {
+    let (batch, table, _) = command_data();
+    let dev = Default::default();
+    let plain: Mtr<A> = MtrConfig::tiny().init(table.clone(), &dev, 3);
+    let cfg = with_components(vec![ComponentConfig::Commands(CommandsConfig {
+        command_intention_points: false,
+        ..CommandsConfig::default()
+    })]);
+    let mut cmd: Mtr<A> = cfg.init(table, &dev, 3);
+    assert_eq!(zero_params(&mut cmd, "extensions.commands.embedding"), 1);
+    let input = MtrInput::<A>::from_batch(&batch, &dev);
+    assert_same_output(
+        &plain.forward(&input),
+        &cmd.forward(&input),
+        "inert commands",
+    );
+}
+
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+/// The input with every command `Unknown` (prediction evaluation).
+fn hidden(input: &MtrInput<A>) -> MtrInput<A> {
+    let mut h = input.clone();
+    h.center_commands = vec![Command::Unknown; h.center_commands.len()];
+    h
+}
+
+/// The first weight parameter under `prefix`.
+fn first_weight(m: &Mtr<A>, prefix: &str) -> String {
+    m.param_shapes()
+        .into_iter()
+        .map(|(p, _)| p)
+        .find(|p| p.starts_with(prefix) && p.ends_with("weight"))
+        .unwrap_or_else(|| panic!("no weight under {prefix}"))
+}
+
+/// Gradient `[rows, cols]` of parameter `path` (panics when absent).
+fn grad_of(m: &Mtr<A>, g: &ptr_core::autodiff::Gradients<CpuBackend<f32>>, path: &str) -> Vec<f64> {
+    m.grads_host(g)
+        .into_iter()
+        .find(|(p, _)| p == path)
+        .unwrap_or_else(|| panic!("no parameter {path}"))
+        .1
+        .unwrap_or_else(|| panic!("{path}: no gradient"))
+}
+
+#[test]
+fn each_command_strategy_changes_the_output_uses_command_anchors_and_trains() {
+    let (batch, table, _) = command_data();
+    let dev = Default::default();
+    let input = MtrInput::<A>::from_batch(&batch, &dev);
+    let targets = MtrTargets::from_batch(&batch, &dev);
+    let cmds = &input.center_commands;
+    let manoeuvre = (0..cmds.len()).find(|&i| {
+        input.center_types[i] == ObjectType::Vehicle
+            && Command::VEHICLE_MANOEUVRES.contains(&cmds[i])
+    });
+    let i = manoeuvre.expect("the batch has a vehicle with a manoeuvre command");
+    assert!(
+        cmds.iter().any(|c| *c != cmds[i]),
+        "commands all alike: {cmds:?}"
+    );
+    for strategy in [
+        CommandStrategy::Preset,
+        CommandStrategy::OneHot,
+        CommandStrategy::Mlp,
+    ] {
+        let cfg = with_components(vec![ComponentConfig::Commands(
+            CommandsConfig::with_strategy(strategy),
+        )]);
+        let mut m: Mtr<A> = cfg.init(table.clone(), &dev, 5).require_grad();
+        // The output depends on the commands (eval mode: no dropout, running statistics).
+        let ev = m.clone().eval();
+        let (given, unknown) = no_grad(|| (ev.forward(&input), ev.forward(&hidden(&input))));
+        let last = |o: &MtrOutput<A>| o.layers.last().unwrap().trajs.to_vec_f32();
+        let diff = max_abs_diff(&last(&given), &last(&unknown));
+        assert!(
+            diff > 1e-4,
+            "{strategy:?}: commands given vs unknown differ by {diff}"
+        );
+        // Command anchors: row i takes its command's set, not the vehicles' per-type set.
+        let k = table.k;
+        let set = Command::VEHICLE_MANOEUVRES
+            .iter()
+            .position(|c| *c == cmds[i])
+            .unwrap();
+        let want: Vec<f32> = table.vehicle_commands.as_ref().unwrap()[set]
+            .iter()
+            .flat_map(|p| *p)
+            .collect();
+        let anchors = given.intention_points.to_vec_f32();
+        assert_eq!(
+            &anchors[i * k * 2..(i + 1) * k * 2],
+            &want[..],
+            "{strategy:?}: anchors"
+        );
+        let per_type: Vec<f32> = table.sets[0].iter().flat_map(|p| *p).collect();
+        assert_ne!(want, per_type, "the command set equals the per-type set");
+        // Gradients through every seam the strategy uses.
+        let out = m.forward(&input);
+        let l = mtr_loss(&out, &targets, &m.config.loss);
+        let g = l.total.backward();
+        let nonzero = |v: &[f64]| v.iter().any(|&x| x != 0.0);
+        match strategy {
+            CommandStrategy::Preset | CommandStrategy::Mlp => {
+                let e = grad_of(&m, &g, "extensions.commands.embedding.weight");
+                let d = e.len() / Command::ALL.len();
+                for c in cmds {
+                    let row = &e[c.index() * d..(c.index() + 1) * d];
+                    assert!(
+                        nonzero(row),
+                        "{strategy:?}: no gradient on the {c:?} embedding"
+                    );
+                }
+                if strategy == CommandStrategy::Mlp {
+                    let f = grad_of(&m, &g, &first_weight(&m, "extensions.commands.fusion"));
+                    assert!(nonzero(&f), "Mlp: fusion without gradient");
+                }
+            }
+            CommandStrategy::OneHot => {
+                // The agent PointNet's first layer: its last 6 input columns are the one-hot.
+                let path = first_weight(&m, "context_encoder.agent_polyline_encoder");
+                let wgt = grad_of(&m, &g, &path);
+                let cols = m.config.encoder.num_input_attr_agent + 1 + Command::ALL.len();
+                assert_eq!(wgt.len() % cols, 0, "{path}: not [out, {cols}]");
+                let onehot: Vec<f64> = wgt
+                    .chunks(cols)
+                    .flat_map(|r| r[cols - Command::ALL.len()..].to_vec())
+                    .collect();
+                assert!(
+                    nonzero(&onehot),
+                    "OneHot: the one-hot columns have no gradient"
+                );
+            }
+        }
+        // It trains: 30 AdamW steps on the batch lower the loss.
+        let first = l.scalars["loss"];
+        let mut opt = AdamW::new(AdamWConfig::default());
+        let mut last_loss = first;
+        for _ in 0..30 {
+            let l = mtr_loss(&m.forward(&input), &targets, &m.config.loss);
+            last_loss = l.scalars["loss"];
+            let g = l.total.backward();
+            opt.step(5e-3, &mut m, &g);
+        }
+        assert!(
+            last_loss < 0.8 * first,
+            "{strategy:?}: loss {first} -> {last_loss}"
+        );
+    }
+}
+
+/// Commands and the collision loss together: parameters under their names, the collision term in
+/// the training step's scalars, entering the total exactly with its scheduled weight.
+#[test]
+fn commands_and_collision_compose() {
+    let (batch, table, _) = command_data();
+    let dev = Default::default();
+    let cfg = with_components(vec![
+        ComponentConfig::Commands(CommandsConfig::default()),
+        ComponentConfig::Collision(CollisionConfig {
+            weight: LossWeight {
+                weight: 0.5,
+                on_from: 0.5,
+                ramp: 0.0,
+            },
+            ..CollisionConfig::default()
+        }),
+    ]);
+    let m: Mtr<A> = cfg.init(table, &dev, 2);
+    assert_eq!(m.extensions.names(), ["commands", "collision"]);
+    let paths: Vec<String> = m.param_shapes().into_iter().map(|p| p.0).collect();
+    assert!(
+        paths
+            .iter()
+            .any(|p| p == "extensions.commands.embedding.weight"),
+        "{paths:?}"
+    );
+    assert!(!paths.iter().any(|p| p.starts_with("extensions.collision")));
+    let m = m.eval();
+    let step = |progress_step: u64| -> BTreeMap<String, f64> {
+        let ctx = TrainContext::new(0, 0, progress_step, Some(100));
+        TrainModel::train_loss(&m, &batch, &ctx).1
+    };
+    let (off, on) = (step(20), step(60));
+    assert_eq!(off["loss_collision/weight"], 0.0);
+    assert_eq!(on["loss_collision/weight"], 0.5);
+    let col = on["loss_collision"];
+    assert!(col > 0.0 && col.is_finite(), "collision {col}");
+    // Off: logged as 0 and out of the total; on: total = MTR's + 0.5 * collision (f32 sums).
+    assert_eq!(off["loss_collision"], 0.0);
+    let base = off["loss"];
+    let want = base + 0.5 * col;
+    assert!(
+        (on["loss"] - want).abs() <= 1e-5 * want,
+        "{} vs {want}",
+        on["loss"]
+    );
+}
+
+/// MTR + commands saved as a checkpoint loads as MTR + commands (config and intention points
+/// with their command sets from the run directory) and predicts the same, bit for bit.
+#[test]
+fn a_checkpoint_of_mtr_with_commands_loads_as_that_model() {
+    let (batch, table, _) = command_data();
+    let dev = Default::default();
+    let cfg = with_components(vec![ComponentConfig::Commands(
+        CommandsConfig::with_strategy(CommandStrategy::Mlp),
+    )]);
+    let m: Mtr<A> = cfg.init(table.clone(), &dev, 11);
+    let run = tempfile::tempdir().unwrap();
+    table
+        .to_points()
+        .save(&run.path().join("intention_points.json"))
+        .unwrap();
+    let json = serde_json::to_string_pretty(&cfg).unwrap();
+    assert!(json.contains("\"mlp\""), "{json}");
+    let optim = AdamW::new(AdamWConfig::default());
+    save_checkpoint(
+        &run.path().join("checkpoints"),
+        &m,
+        &optim,
+        &TrainerState::new(0),
+        &json,
+    )
+    .unwrap();
+    let back: Mtr<CpuBackend<f32>> = load_mtr_checkpoint(run.path(), None).unwrap();
+    assert_eq!(back.config, cfg);
+    assert_eq!(back.extensions.names(), ["commands"]);
+    assert_eq!(back.intention, table);
+    let a = no_grad(|| {
+        m.clone()
+            .eval()
+            .forward(&MtrInput::from_batch(&batch, &dev))
+    });
+    let b = back
+        .eval()
+        .forward(&MtrInput::from_batch(&batch, &Default::default()));
+    for (x, y) in a.layers.iter().zip(&b.layers) {
+        assert_eq!(x.trajs.to_vec_f32(), y.trajs.to_vec_f32());
+        assert_eq!(x.scores.to_vec_f32(), y.scores.to_vec_f32());
+    }
+}
+
+#[test]
+fn bad_component_configs_name_the_component_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, components: serde_json::Value| {
+        let mut v = serde_json::to_value(MtrConfig::tiny()).unwrap();
+        v["components"] = components;
+        let p = dir.path().join(name);
+        std::fs::write(&p, v.to_string()).unwrap();
+        p
+    };
+    // Unknown component name: a parse error naming the file and the name.
+    let p = write("unknown.json", serde_json::json!([{"comands": {}}]));
+    let e = MtrConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("unknown.json") && e.contains("comands"), "{e}");
+    // A misspelt field of a known component.
+    let p = write(
+        "field.json",
+        serde_json::json!([{"commands": {"strategi": "mlp"}}]),
+    );
+    let e = MtrConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("strategi"), "{e}");
+    // Wrong width: parses, then building the model names the component and field.
+    let p = write(
+        "width.json",
+        serde_json::json!([{"commands": {"embed_dim": 7}}]),
+    );
+    let cfg = MtrConfig::load(&p).unwrap();
+    let e = cfg
+        .try_init::<CpuBackend<f32>>(IntentionTable::fan(16), &Default::default(), 0)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("commands") && e.contains("embed_dim") && e.contains("32"),
+        "{e}"
+    );
+    // Command anchors asked for, intention points without command sets.
+    let p = write("points.json", serde_json::json!([{"commands": {}}]));
+    let e = MtrConfig::load(&p)
+        .unwrap()
+        .try_init::<CpuBackend<f32>>(IntentionTable::fan(16), &Default::default(), 0)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("command_intention_points"), "{e}");
+    // Listed twice.
+    let mut cfg = with_components(vec![
+        ComponentConfig::Collision(CollisionConfig::default()),
+        ComponentConfig::Collision(CollisionConfig::default()),
+    ]);
+    let e = cfg
+        .try_init::<CpuBackend<f32>>(IntentionTable::fan(16), &Default::default(), 0)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("collision") && e.contains("twice"), "{e}");
+    cfg.components.0.pop();
+    assert!(cfg
+        .try_init::<CpuBackend<f32>>(IntentionTable::fan(16), &Default::default(), 0)
+        .is_ok());
+}
