@@ -131,8 +131,7 @@ fn train_mtr_quick_prints_the_metrics_of_model_and_baseline() {
     let last_train = log
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter(|e| e["kind"] == "train")
-        .next_back()
+        .rfind(|e| e["kind"] == "train")
         .unwrap();
     assert_eq!(
         v["skipped_scenes"]["train"].as_f64(),
