@@ -228,7 +228,31 @@ fn each_command_strategy_changes_the_output_uses_command_anchors_and_trains() {
             CommandsConfig::with_strategy(strategy),
         )]);
         let mut m: Mtr<A> = cfg.init(table.clone(), &dev, 5).require_grad();
-        // The output depends on the commands (eval mode: no dropout, running statistics).
+        // The output depends on the commands through the strategy alone (per-type anchors for
+        // everyone; eval mode: no dropout, running statistics) ...
+        let mut no_anchors = CommandsConfig::with_strategy(strategy);
+        no_anchors.command_intention_points = false;
+        let plain_anchors: Mtr<A> = with_components(vec![ComponentConfig::Commands(no_anchors)])
+            .init(table.clone(), &dev, 5)
+            .eval();
+        let (a, b) = no_grad(|| {
+            let f = |x: &MtrInput<A>| {
+                plain_anchors
+                    .forward(x)
+                    .layers
+                    .last()
+                    .unwrap()
+                    .trajs
+                    .to_vec_f32()
+            };
+            (f(&input), f(&hidden(&input)))
+        });
+        let diff = max_abs_diff(&a, &b);
+        assert!(
+            diff > 1e-4,
+            "{strategy:?} without command anchors: given vs unknown differ by {diff}"
+        );
+        // ... and with the command anchors.
         let ev = m.clone().eval();
         let (given, unknown) = no_grad(|| (ev.forward(&input), ev.forward(&hidden(&input))));
         let last = |o: &MtrOutput<A>| o.layers.last().unwrap().trajs.to_vec_f32();
@@ -292,20 +316,20 @@ fn each_command_strategy_changes_the_output_uses_command_anchors_and_trains() {
                 );
             }
         }
-        // It trains: 30 AdamW steps on the batch lower the loss.
+        // It trains: 12 AdamW steps on the batch lower the loss.
         let first = l.scalars["loss"];
         let mut opt = AdamW::new(AdamWConfig::default());
         let mut last_loss = first;
-        for _ in 0..30 {
+        for _ in 0..12 {
             let l = mtr_loss(&m.forward(&input), &targets, &m.config.loss);
             last_loss = l.scalars["loss"];
             let g = l.total.backward();
             opt.step(5e-3, &mut m, &g);
         }
-        assert!(
-            last_loss < 0.8 * first,
-            "{strategy:?}: loss {first} -> {last_loss}"
-        );
+        let ratio = last_loss / first;
+        eprintln!("{strategy:?}: loss {first:.1} -> {last_loss:.1} ({ratio:.3})");
+        // Measured 0.184 / 0.208 / 0.185 (preset / one_hot / mlp); required below 0.5.
+        assert!(ratio < 0.5, "{strategy:?}: loss {first} -> {last_loss}");
     }
 }
 
