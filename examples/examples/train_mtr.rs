@@ -45,27 +45,27 @@ fn main() -> Result<(), Box<dyn Error>> {
     let a = Args::parse().train;
     std::fs::create_dir_all(&a.out)?;
     let (recipe, seed) = (a.recipe()?, a.seed);
-    let cfg = a.model_config(&recipe)?;
+    let mut cfg = a.model_config(&recipe)?;
     let run = a.run_data(&recipe)?;
     run.notes.iter().for_each(|n| eprintln!("{n}"));
     let (train, val) = (run.train, run.val);
-    let sample = recipe.sample_config();
+    let mut sample = recipe.sample_config();
+    // --commands: every command unknown in prediction evaluation (what the paper reports).
+    let (visibility, eval_sample) = a.apply_commands(&mut cfg, &mut sample)?;
     let ip_path = a.out.join("intention_points.json");
     let k = cfg.decoder.num_intention_points;
     let table = run_intention_table(&ip_path, a.resume.is_some(), &train, &sample, k, seed)?;
     let device = Default::default();
     let model: Mtr<B> = cfg.init(table, &device, seed);
-    let params = model.num_params();
-    eprintln!(
-        "MTR `{}`: {params} parameters, recipe `{}`",
-        cfg.name, recipe.name
-    );
+    let (cfg_name, params, r) = (&cfg.name, model.num_params(), &recipe.name);
+    eprintln!("MTR `{cfg_name}`: {params} parameters, recipe `{r}`");
     let tcfg = recipe.trainer_config(seed, Some(a.out.clone()), recipe.mtr_lr_groups(&cfg));
     if !tcfg.lr_multipliers.is_empty() {
         let g = LrGroups::<B>::snapshot(&tcfg.lr_multipliers, &model);
         eprintln!("lr groups: {:?}", g.paths());
     }
-    let source = MtrSource::new(train, sample.clone(), recipe.loader_config(seed));
+    let mut source = MtrSource::new(train, sample.clone(), recipe.loader_config(seed));
+    source.visibility = visibility.clone();
     let mut trainer = match &a.resume {
         Some(dir) => Trainer::resume(model, tcfg, dir, &device)?,
         None => Trainer::new(model, tcfg)?,
@@ -73,12 +73,12 @@ fn main() -> Result<(), Box<dyn Error>> {
     let (t0, scenes0) = (Instant::now(), trainer.state.scenes_seen);
     let eval_set: Vec<_> = val.iter().take(recipe.eval_scenes).cloned().collect();
     trainer.fit(&source, &mut |m, _| {
-        Ok(evaluate_mtr(m, &eval_set, &sample, 8)?.logged_metrics())
+        Ok(evaluate_mtr(m, &eval_set, &eval_sample, 8)?.logged_metrics())
     })?;
     let scenes = trainer.state.scenes_seen - scenes0;
     eprintln!("{}", trainer.summary(scenes, t0.elapsed().as_secs_f64()));
     let t1 = Instant::now();
-    let ev = evaluate_mtr(&trainer.model, &val, &sample, 8)?;
+    let ev = evaluate_mtr(&trainer.model, &val, &eval_sample, 8)?;
     let (s, n) = (t1.elapsed().as_secs_f64(), val.len());
     let rate = n as f64 / s.max(1e-9);
     eprintln!("inference + metrics on {n} held-out scenes: {s:.1} s ({rate:.2} scenes/s)");
@@ -87,11 +87,18 @@ fn main() -> Result<(), Box<dyn Error>> {
     }
     // Constant velocity is scored on exactly the scenes the model was scored on.
     let (report, cv) = (&ev.report, ev.baseline(&val, Baseline::ConstantVelocity)?);
-    print!("{}", comparison_table(report, &cv, ["MTR", "const-vel"]));
+    let given_ev = visibility.map(|_| evaluate_mtr(&trainer.model, &val, &sample, 8));
+    let given = given_ev.transpose()?.map(|e| e.report);
+    let name = if given.is_some() { "MTR+cmd" } else { "MTR" };
+    print!("{}", comparison_table(report, &cv, [name, "const-vel"]));
+    if let Some(g) = &given {
+        println!("commands given:");
+        print!("{}", comparison_table(g, &cv, [name, "const-vel"]));
+    }
     if a.breakdown {
-        let groups = behaviour_reports(&trainer.model, &val, &sample)?;
+        let groups = behaviour_reports(&trainer.model, &val, &eval_sample)?;
         print!("{}", behaviour_table(&groups, ["mtr", "cv"]));
-        if let Some(line) = stationary_probe(&trainer.model, &val, &sample) {
+        if let Some(line) = stationary_probe(&trainer.model, &val, &eval_sample) {
             println!("{line}");
         }
     }
@@ -100,7 +107,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         .clone()
         .unwrap_or_else(|| a.out.join("prediction.png"));
     if let Some(scene) = val.first() {
-        match draw_prediction(&trainer.model, scene, &sample, &png) {
+        match draw_prediction(&trainer.model, scene, &eval_sample, &png) {
             Ok(()) => eprintln!("prediction picture: {}", png.display()),
             Err(e) => eprintln!("no picture: {e}"),
         }
@@ -114,19 +121,26 @@ fn main() -> Result<(), Box<dyn Error>> {
         ),
         Err(e) => eprintln!("no training plot: {e}"),
     }
-    let metrics = json!({"model": report, "constant_velocity": cv});
+    let mut metrics = json!({"model": report, "constant_velocity": cv});
+    if let Some(g) = &given {
+        metrics["model_commands_given"] = json!(g);
+    }
     std::fs::write(
         a.out.join("metrics.json"),
         serde_json::to_string_pretty(&metrics)?,
     )?;
     if a.quick {
         let h = |r| headline_metrics(r);
-        let line = json!({
+        let mut line = json!({
             "model": report.average,
             "constant_velocity": cv.average,
             "headline": {"model": h(report), "constant_velocity": h(&cv)},
             "skipped_scenes": {"train": trainer.state.skipped_scenes, "eval": ev.skipped.len()},
         });
+        if let Some(g) = &given {
+            line["model_commands_given"] = json!(g.average);
+            line["headline"]["model_commands_given"] = json!(h(g));
+        }
         println!("{line}");
     }
     Ok(())

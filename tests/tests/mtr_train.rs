@@ -21,6 +21,7 @@ use ptr_models::loss::mtr_loss;
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::models::mtr::{Mtr, MtrConfig, MtrInput, MtrTargets};
+use ptr_models::planning::{CommandStrategy, CommandsConfig, ComponentConfig, ComponentsConfig};
 use ptr_models::scenario::{ObjectType, Scenario};
 use ptr_models::train::mtr::{headline_metrics, mtr_output_lr_groups};
 use ptr_models::train::{
@@ -102,9 +103,14 @@ fn resume_continues_with_identical_losses() {
     }
     let sc = s::sample_config(32);
     let mut cfg = MtrConfig::tiny();
-    // Dropout on, so the test also covers the per-step RNG re-seeding.
+    // Dropout on, so the test also covers the per-step RNG re-seeding, also inside a planning
+    // component (the command embedding's dropout, MLP fusion).
     cfg.encoder.dropout = 0.1;
     cfg.decoder.dropout = 0.1;
+    cfg.components = ComponentsConfig(vec![ComponentConfig::Commands(CommandsConfig {
+        dropout: 0.1,
+        ..CommandsConfig::with_strategy(CommandStrategy::Mlp)
+    })]);
     let ip = s::intention(&scenes, &sc, 16);
     let dev = Default::default();
     let tcfg = |out: &std::path::Path, max_steps: Option<u64>| TrainerConfig {

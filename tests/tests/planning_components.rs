@@ -486,3 +486,73 @@ fn bad_component_configs_name_the_component_and_field() {
         .try_init::<CpuBackend<f32>>(IntentionTable::fan(16), &Default::default(), 0)
         .is_ok());
 }
+
+/// The teacher-student command visibility, applied by the data source at each batch's progress:
+/// all true commands before a step to 0, none after it (VRU stays: the type gives it away), and
+/// at 50 % the same commands hidden for the same seed and step (deterministic), other ones for
+/// another seed.
+#[test]
+fn command_visibility_follows_its_schedule_and_is_seeded() {
+    use ptr_models::features::batch::LoaderConfig;
+    use ptr_models::planning::{CommandVisibility, Ramp};
+    use ptr_models::train::{BatchSource, MtrSource};
+    let scenes = s::scenes(12, 8);
+    let sc = s::sample_config(32).with_command_visibility(1.0, false);
+    let source = |seed: u64, visible: Ramp| {
+        let loader = LoaderConfig {
+            batch_size: 12,
+            // Fixed order: a seed changes only the masks.
+            shuffle: false,
+            seed,
+            workers: 1,
+            prefetch: 1,
+            ..LoaderConfig::default()
+        };
+        MtrSource::new(scenes.clone(), sc.clone(), loader).with_visibility(CommandVisibility {
+            visible,
+            sdc_keeps_command: false,
+        })
+    };
+    let commands = |src: &MtrSource, step: u64| -> Vec<Command> {
+        let ctx = TrainContext::new(0, 0, step, Some(10));
+        let mut it = src.batches(&ctx, 0);
+        it.next().unwrap().unwrap().batch.center_commands
+    };
+    let step_down = Ramp {
+        from: 1.0,
+        to: 0.0,
+        start: 0.5,
+        end: 0.5,
+    };
+    let truth = commands(&source(1, step_down.clone()), 0);
+    let after = commands(&source(1, step_down), 6);
+    let known = truth
+        .iter()
+        .filter(|c| !matches!(c, Command::Unknown | Command::Vru))
+        .count();
+    assert!(known >= 8, "too few known commands to test: {truth:?}");
+    let unknown_or_vru = |c: &Command, t: &Command| match t {
+        Command::Vru => *c == Command::Vru,
+        _ => *c == Command::Unknown,
+    };
+    assert!(
+        after.iter().zip(&truth).all(|(c, t)| unknown_or_vru(c, t)),
+        "{after:?}"
+    );
+    let half = Ramp::constant(0.5);
+    let (a, b) = (
+        commands(&source(1, half.clone()), 3),
+        commands(&source(1, half.clone()), 3),
+    );
+    assert_eq!(a, b, "same seed and step, different masks");
+    let hidden = |v: &[Command]| v.iter().zip(&truth).filter(|(c, t)| c != t).count();
+    let n = hidden(&a);
+    assert!(n > 0 && n < known, "{n} of {known} hidden at 50 %");
+    let other: Vec<Vec<Command>> = (2..6)
+        .map(|seed| commands(&source(seed, half.clone()), 3))
+        .collect();
+    assert!(
+        other.iter().any(|o| *o != a),
+        "the mask does not depend on the seed"
+    );
+}

@@ -5,7 +5,9 @@
 use std::error::Error;
 use std::path::PathBuf;
 
+use ptr_models::features::sample::SampleConfig;
 use ptr_models::models::mtr::MtrConfig;
+use ptr_models::planning::{CommandStrategy, CommandVisibility, CommandsConfig, ComponentConfig};
 use ptr_models::train::data::{run_data, DataError, RunData};
 use ptr_models::train::{Recipe, RecipeError, Schedule};
 
@@ -83,6 +85,12 @@ pub struct TrainArgs {
     /// (stationary / straight / turning, Waymo's trajectory classifier) and object type.
     #[arg(long)]
     pub breakdown: bool,
+    /// Add the high-level command component with this strategy: preset, onehot or mlp (paper
+    /// Table V). Commands are visible in training by the paper's schedule (90 % falling to 10 %
+    /// over the last 1/7 of the steps); the evaluation reports `model` with every command
+    /// unknown and `model_commands_given` with each predicted agent's own command.
+    #[arg(long)]
+    pub commands: Option<String>,
 }
 
 impl TrainArgs {
@@ -127,6 +135,29 @@ impl TrainArgs {
         let (train, val) = (recipe.train_scenes, recipe.val_scenes);
         let (data, held_out) = (self.data.as_deref(), self.val.as_deref());
         run_data(data, held_out, &self.out, train, val, self.seed)
+    }
+
+    /// With `--commands`: the command component added to `cfg`, commands on (all visible) in
+    /// `sample`; returns the training visibility schedule and the prediction-evaluation features
+    /// (every command unknown). Without: `(None, sample)`.
+    pub fn apply_commands(
+        &self,
+        cfg: &mut MtrConfig,
+        sample: &mut SampleConfig,
+    ) -> Result<(Option<CommandVisibility>, SampleConfig), Box<dyn Error>> {
+        let Some(name) = &self.commands else {
+            return Ok((None, sample.clone()));
+        };
+        let strategy = CommandStrategy::from_name(name)
+            .ok_or_else(|| format!("--commands {name}: expected preset, onehot or mlp"))?;
+        cfg.components
+            .0
+            .push(ComponentConfig::Commands(CommandsConfig::with_strategy(
+                strategy,
+            )));
+        *sample = sample.with_command_visibility(1.0, true);
+        let eval = sample.with_command_visibility(0.0, false);
+        Ok((Some(CommandVisibility::paper()), eval))
     }
 
     /// The model config of `--config` (else the recipe's) with the loss flags applied.

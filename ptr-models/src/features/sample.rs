@@ -44,6 +44,19 @@ impl Default for SampleConfig {
 }
 
 impl SampleConfig {
+    /// The same features with commands on (the default rule when off), each visible with
+    /// probability `visible` (the SDC always when `sdc_keeps_command`). Prediction evaluation:
+    /// `(0.0, false)`, every command `Unknown` (pedestrians and cyclists stay `Vru`, which their
+    /// type gives away); commands given: `(1.0, true)`.
+    pub fn with_command_visibility(&self, visible: f64, sdc_keeps_command: bool) -> Self {
+        SampleConfig {
+            commands: Some(self.commands.clone().unwrap_or_default()),
+            command_visible_prob: visible,
+            sdc_keeps_command,
+            ..self.clone()
+        }
+    }
+
     /// PTR's inputs: commands and reachable lanes with their defaults.
     pub fn ptr() -> Self {
         Self {

@@ -10,7 +10,7 @@ use rand::SeedableRng;
 
 use crate::features::intention_points::{EndpointCollector, IntentionPoints, IntentionPointsError};
 use crate::features::sample::{build_sample, SampleConfig};
-use crate::features::CommandConfig;
+use crate::features::{Command, CommandConfig};
 use crate::models::mtr::{IntentionTable, MtrError};
 use crate::scenario::Scenario;
 
@@ -27,7 +27,8 @@ pub enum IntentionError {
 
 /// `k` intention points per type from the endpoints of `scenes`' center agents (featurised with
 /// `sample`; scenes that cannot be featurised add nothing). A type with too few endpoints takes
-/// the vehicles' points (or, without those, `IntentionTable::fan`).
+/// the vehicles' points (or, without those, `IntentionTable::fan`). Also the per-vehicle-command
+/// sets of the command component (each agent's command from its own future).
 pub fn fit_intention_table(
     scenes: &[Scenario],
     sample: &SampleConfig,
@@ -47,11 +48,23 @@ pub fn fit_intention_table(
     let full = |t: &str| ip.per_type.get(t).filter(|v| v.len() == k).cloned();
     let vehicles = full(TYPES[0]).unwrap_or_else(|| fan.sets[0].clone());
     let sets = TYPES.map(|t| full(t).unwrap_or_else(|| vehicles.clone()));
-    // Per-command sets are the command component's (`ptr cluster`); the run's table has none.
+    // The command component's per-manoeuvre sets (`cluster` fills a manoeuvre without endpoints
+    // with the vehicles' set); none when the scenes have no vehicle.
+    let command = |c: Command| {
+        ip.per_vehicle_command
+            .get(c.name())
+            .filter(|v| v.len() == k)
+            .cloned()
+    };
+    let [l, s, r, st] = Command::VEHICLE_MANOEUVRES.map(command);
+    let vehicle_commands = match (l, s, r, st) {
+        (Some(l), Some(s), Some(r), Some(st)) => Some([l, s, r, st]),
+        _ => None,
+    };
     IntentionTable {
         k,
         sets,
-        vehicle_commands: None,
+        vehicle_commands,
     }
 }
 
@@ -99,6 +112,8 @@ mod tests {
         let t = fit_intention_table(&scenes, &SampleConfig::default(), 4, 0);
         assert_eq!(t.k, 4);
         assert!(t.sets.iter().all(|s| s.len() == 4));
+        let commands = t.vehicle_commands.as_ref().expect("vehicle command sets");
+        assert!(commands.iter().all(|s| s.len() == 4));
         // Fitted, not the fan: the vehicles' points are k-means centers of real endpoints.
         assert_ne!(t.sets[0], IntentionTable::fan(4).sets[0]);
         let tmp = tempfile::tempdir().unwrap();

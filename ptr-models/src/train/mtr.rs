@@ -21,6 +21,7 @@ use crate::features::sample::{build_sample, SampleConfig};
 use crate::loss::mtr_loss;
 use crate::models::mtr::hooks::loss_view;
 use crate::models::mtr::{Mtr, MtrHooks, MtrInput, MtrTargets};
+use crate::planning::CommandVisibility;
 use crate::scenario::Scenario;
 
 pub use super::mtr_eval::{
@@ -105,6 +106,9 @@ pub struct MtrSource {
     pub scenarios: Arc<Vec<Scenario>>,
     pub sample: Arc<SampleConfig>,
     pub loader: LoaderConfig,
+    /// The teacher-student command visibility over training progress (None: the sample
+    /// config's fixed `command_visible_prob`). Needs `sample.commands`.
+    pub visibility: Option<CommandVisibility>,
 }
 
 impl MtrSource {
@@ -113,6 +117,26 @@ impl MtrSource {
             scenarios: Arc::new(scenarios),
             sample: Arc::new(sample),
             loader,
+            visibility: None,
+        }
+    }
+
+    /// Commands visible with the schedule's probability at each batch's progress.
+    pub fn with_visibility(mut self, visibility: CommandVisibility) -> Self {
+        self.visibility = Some(visibility);
+        self
+    }
+
+    /// The sample config of the batch served at `ctx` (the visibility at its progress).
+    pub fn sample_at(&self, ctx: &TrainContext) -> Arc<SampleConfig> {
+        match &self.visibility {
+            None => self.sample.clone(),
+            Some(v) => {
+                let mut s = (*self.sample).clone();
+                s.command_visible_prob = v.at(ctx.progress);
+                s.sdc_keeps_command = v.sdc_keeps_command;
+                Arc::new(s)
+            }
         }
     }
 }
@@ -167,17 +191,17 @@ impl BatchSource<MtrBatch> for MtrSource {
         let epoch = ctx.epoch;
         let all = epoch_batches(self.scenarios.len(), &self.loader, epoch);
         let rest: Arc<Vec<Vec<usize>>> = Arc::new(all.into_iter().skip(start).collect());
-        let (sc, sa, seed) = (
-            self.scenarios.clone(),
-            self.sample.clone(),
-            self.loader.seed,
-        );
         let n = rest.len();
+        // Batch i of this call is served at step `ctx.step + i` (its visibility's progress).
+        let samples: Vec<Arc<SampleConfig>> = (0..n)
+            .map(|i| self.sample_at(&ctx.ahead(i as u64)))
+            .collect();
+        let (sc, seed) = (self.scenarios.clone(), self.loader.seed);
         Box::new(PrefetchLoader::new(
             n,
             self.loader.workers,
             self.loader.prefetch,
-            move |i| make_batch(&sc, &sa, &rest[i], seed, epoch, start + i),
+            move |i| make_batch(&sc, &samples[i], &rest[i], seed, epoch, start + i),
         ))
     }
 }
