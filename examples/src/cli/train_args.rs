@@ -91,6 +91,11 @@ pub struct TrainArgs {
     /// unknown and `model_commands_given` with each predicted agent's own command.
     #[arg(long)]
     pub commands: Option<String>,
+    /// With --commands, the training visibility of the commands: `paper` (90 % falling to 10 %
+    /// over the last 1/7 of the steps) or `always` (every command visible: the upper bound of
+    /// what the commands can tell the model).
+    #[arg(long, default_value = "paper", requires = "commands")]
+    pub command_schedule: String,
 }
 
 impl TrainArgs {
@@ -157,7 +162,12 @@ impl TrainArgs {
             )));
         *sample = sample.with_command_visibility(1.0, true);
         let eval = sample.with_command_visibility(0.0, false);
-        Ok((Some(CommandVisibility::paper()), eval))
+        let schedule = match self.command_schedule.as_str() {
+            "paper" => CommandVisibility::paper(),
+            "always" => CommandVisibility::always(),
+            s => return Err(format!("--command-schedule {s}: expected paper or always").into()),
+        };
+        Ok((Some(schedule), eval))
     }
 
     /// The model config of `--config` (else the recipe's) with the loss flags applied.
