@@ -67,9 +67,8 @@ impl EndpointCollector {
         }
     }
 
-    /// k-means sets of every group that has endpoints. A vehicle manoeuvre without endpoints (no
-    /// left turn in a small dataset) takes the vehicles' per-type set: no command-specific prior,
-    /// the same anchors an unknown vehicle gets.
+    /// k-means sets of every group that has endpoints (a manoeuvre without endpoints has no set;
+    /// `for_agent` and `IntentionTable::from_points` give such vehicles the per-type set).
     pub fn cluster(&self, k: usize, seed: u64) -> IntentionPoints {
         let run = |m: &BTreeMap<String, Vec<[f64; 2]>>| {
             m.iter()
@@ -86,19 +85,10 @@ impl EndpointCollector {
                 })
                 .collect()
         };
-        let per_type: BTreeMap<String, Vec<[f32; 2]>> = run(&self.per_type);
-        let mut per_vehicle_command = run(&self.per_vehicle_command);
-        if let Some(vehicles) = per_type.get(ObjectType::Vehicle.proto_name()) {
-            for c in Command::VEHICLE_MANOEUVRES {
-                per_vehicle_command
-                    .entry(c.name().to_string())
-                    .or_insert_with(|| vehicles.clone());
-            }
-        }
         IntentionPoints {
             k,
-            per_type,
-            per_vehicle_command,
+            per_type: run(&self.per_type),
+            per_vehicle_command: run(&self.per_vehicle_command),
         }
     }
 }

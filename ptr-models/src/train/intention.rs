@@ -48,19 +48,17 @@ pub fn fit_intention_table(
     let full = |t: &str| ip.per_type.get(t).filter(|v| v.len() == k).cloned();
     let vehicles = full(TYPES[0]).unwrap_or_else(|| fan.sets[0].clone());
     let sets = TYPES.map(|t| full(t).unwrap_or_else(|| vehicles.clone()));
-    // The command component's per-manoeuvre sets (`cluster` fills a manoeuvre without endpoints
-    // with the vehicles' set); none when the scenes have no vehicle.
+    // The command component's per-manoeuvre sets (a manoeuvre without endpoints takes the
+    // vehicles' set, as `IntentionPoints::for_agent` does); none when no manoeuvre has endpoints.
     let command = |c: Command| {
         ip.per_vehicle_command
             .get(c.name())
             .filter(|v| v.len() == k)
             .cloned()
+            .unwrap_or_else(|| sets[0].clone())
     };
-    let [l, s, r, st] = Command::VEHICLE_MANOEUVRES.map(command);
-    let vehicle_commands = match (l, s, r, st) {
-        (Some(l), Some(s), Some(r), Some(st)) => Some([l, s, r, st]),
-        _ => None,
-    };
+    let vehicle_commands =
+        (!ip.per_vehicle_command.is_empty()).then(|| Command::VEHICLE_MANOEUVRES.map(command));
     IntentionTable {
         k,
         sets,

@@ -61,7 +61,8 @@ pub enum MtrError {
 
 impl IntentionTable {
     /// From the features' intention point sets: every type needs `k` points; the vehicle
-    /// command sets are taken when present (then all four need `k` points).
+    /// command sets are taken when any is present (each with `k` points; a manoeuvre without a
+    /// set takes the vehicles' per-type set, as `IntentionPoints::for_agent` does).
     pub fn from_points(p: &IntentionPoints, k: usize) -> Result<Self, MtrError> {
         let get = |sets: &std::collections::BTreeMap<String, Vec<[f32; 2]>>, name: &str| {
             let v = sets.get(name).cloned().unwrap_or_default();
@@ -75,7 +76,13 @@ impl IntentionTable {
             Ok(v)
         };
         let ty = |t: ObjectType| get(&p.per_type, t.proto_name());
-        let cmd = |c: Command| get(&p.per_vehicle_command, c.name());
+        let cmd = |c: Command| {
+            if p.per_vehicle_command.contains_key(c.name()) {
+                get(&p.per_vehicle_command, c.name())
+            } else {
+                ty(ObjectType::Vehicle)
+            }
+        };
         let [l, s, r, st] = Command::VEHICLE_MANOEUVRES;
         let vehicle_commands = if p.per_vehicle_command.is_empty() {
             None
