@@ -9,7 +9,8 @@
 //! - `schedule`: weights and probabilities as functions of training progress ([`LossWeight`],
 //!   [`Ramp`]);
 //! - `commands`: high-level commands ([`CommandComponent`]);
-//! - `collision`: the collision loss of paper eq. 1 ([`CollisionLoss`]).
+//! - `collision`: the collision loss of paper eq. 1 ([`CollisionLoss`]);
+//! - `dynamics`: the dynamics (kinematic consistency) loss of paper eq. 2 ([`DynamicsLoss`]).
 //!
 //! A model takes components through a small adapter that maps its tensors to the seams' types
 //! (MTR: `models::mtr::hooks`). A second model (GameFormer-lite) implements the same adapter:
@@ -20,12 +21,14 @@
 
 pub mod collision;
 pub mod commands;
+pub mod dynamics;
 pub mod schedule;
 pub mod seams;
 pub mod set;
 
 pub use collision::{CollisionConfig, CollisionLoss};
 pub use commands::{CommandComponent, CommandStrategy, CommandVisibility, CommandsConfig};
+pub use dynamics::{DynamicsConfig, DynamicsLoss};
 pub use schedule::{LossWeight, Ramp};
 pub use seams::{
     BranchQuery, CenterAgents, ComponentInputs, LossTerm, LossView, PlanningComponent, QueryInit,

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::collision::{CollisionConfig, CollisionLoss};
 use super::commands::{CommandComponent, CommandsConfig};
+use super::dynamics::{DynamicsConfig, DynamicsLoss};
 use super::seams::{
     BranchQuery, CenterAgents, ComponentInputs, LossTerm, LossView, PlanningComponent, QueryInit,
     TokenSet,
@@ -53,6 +54,7 @@ pub struct ModelWidths {
 pub enum ComponentConfig {
     Commands(CommandsConfig),
     Collision(CollisionConfig),
+    Dynamics(DynamicsConfig),
 }
 
 impl ComponentConfig {
@@ -60,6 +62,7 @@ impl ComponentConfig {
         match self {
             ComponentConfig::Commands(_) => "commands",
             ComponentConfig::Collision(_) => "collision",
+            ComponentConfig::Dynamics(_) => "dynamics",
         }
     }
 }
@@ -93,6 +96,7 @@ impl ComponentsConfig {
             match c {
                 ComponentConfig::Commands(x) => x.validate(w)?,
                 ComponentConfig::Collision(x) => x.validate()?,
+                ComponentConfig::Dynamics(x) => x.validate()?,
             }
         }
         Ok(())
@@ -115,6 +119,7 @@ impl ComponentsConfig {
                         Component::Commands(Box::new(x.init(w, device, rng)?))
                     }
                     ComponentConfig::Collision(x) => Component::Collision(x.init()?),
+                    ComponentConfig::Dynamics(x) => Component::Dynamics(x.init()?),
                 })
             })
             .collect::<Result<_, ComponentError>>()?;
@@ -127,6 +132,7 @@ impl ComponentsConfig {
 pub enum Component<B: Backend> {
     Commands(Box<CommandComponent<B>>),
     Collision(CollisionLoss<B>),
+    Dynamics(DynamicsLoss<B>),
 }
 
 /// Calls `$f` on the component inside any variant.
@@ -135,6 +141,7 @@ macro_rules! each {
         match $c {
             Component::Commands($x) => $f,
             Component::Collision($x) => $f,
+            Component::Dynamics($x) => $f,
         }
     };
 }
