@@ -10,7 +10,9 @@
 //!   [`Ramp`]);
 //! - `commands`: high-level commands ([`CommandComponent`]);
 //! - `collision`: the collision loss of paper eq. 1 ([`CollisionLoss`]);
-//! - `dynamics`: the dynamics (kinematic consistency) loss of paper eq. 2 ([`DynamicsLoss`]).
+//! - `dynamics`: the dynamics (kinematic consistency) loss of paper eq. 2 ([`DynamicsLoss`]);
+//! - `lanes`: reachable lanes (lane tokens in the scene encoder, a lane cross-attention branch
+//!   per decoder layer; [`ReachableLanesComponent`]).
 //!
 //! A model takes components through a small adapter that maps its tensors to the seams' types
 //! (MTR: `models::mtr::hooks`). A second model (GameFormer-lite) implements the same adapter:
@@ -22,6 +24,7 @@
 pub mod collision;
 pub mod commands;
 pub mod dynamics;
+pub mod lanes;
 pub mod schedule;
 pub mod seams;
 pub mod set;
@@ -29,6 +32,7 @@ pub mod set;
 pub use collision::{CollisionConfig, CollisionLoss};
 pub use commands::{CommandComponent, CommandStrategy, CommandVisibility, CommandsConfig};
 pub use dynamics::{DynamicsConfig, DynamicsLoss};
+pub use lanes::{PolylineShape, ReachableLanesComponent, ReachableLanesConfig};
 pub use schedule::{LossWeight, Ramp};
 pub use seams::{
     BranchQuery, CenterAgents, ComponentInputs, LossTerm, LossView, PlanningComponent, QueryInit,

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::collision::{CollisionConfig, CollisionLoss};
 use super::commands::{CommandComponent, CommandsConfig};
+use super::lanes::{PolylineShape, ReachableLanesComponent, ReachableLanesConfig};
 use super::dynamics::{DynamicsConfig, DynamicsLoss};
 use super::seams::{
     BranchQuery, CenterAgents, ComponentInputs, LossTerm, LossView, PlanningComponent, QueryInit,
@@ -43,6 +44,14 @@ pub struct ModelWidths {
     pub decoder: usize,
     /// Queries per agent.
     pub queries: usize,
+    /// Decoder layers, their heads and dropout.
+    pub decoder_layers: usize,
+    pub decoder_heads: usize,
+    pub decoder_dropout: f64,
+    /// Width of the decoder's map cross-attention branch.
+    pub map_decoder: usize,
+    /// Shape of the model's map PointNet.
+    pub map_polyline: PolylineShape,
     /// The intention points of the vehicle manoeuvres (`Command::VEHICLE_MANOEUVRES` order), when
     /// the model's intention points have them.
     pub vehicle_command_points: Option<[Vec<[f32; 2]>; 4]>,
@@ -54,6 +63,7 @@ pub struct ModelWidths {
 pub enum ComponentConfig {
     Commands(CommandsConfig),
     Collision(CollisionConfig),
+    ReachableLanes(ReachableLanesConfig),
     Dynamics(DynamicsConfig),
 }
 
@@ -62,6 +72,7 @@ impl ComponentConfig {
         match self {
             ComponentConfig::Commands(_) => "commands",
             ComponentConfig::Collision(_) => "collision",
+            ComponentConfig::ReachableLanes(_) => "reachable_lanes",
             ComponentConfig::Dynamics(_) => "dynamics",
         }
     }
@@ -85,6 +96,14 @@ impl ComponentsConfig {
         })
     }
 
+    /// The config of the reachable-lanes component, when enabled.
+    pub fn reachable_lanes(&self) -> Option<&ReachableLanesConfig> {
+        self.0.iter().find_map(|c| match c {
+            ComponentConfig::ReachableLanes(x) => Some(x),
+            _ => None,
+        })
+    }
+
     /// Each component at most once, each config valid for the model.
     pub fn validate(&self, w: &ModelWidths) -> Result<(), ComponentError> {
         let mut seen = Vec::new();
@@ -96,6 +115,7 @@ impl ComponentsConfig {
             match c {
                 ComponentConfig::Commands(x) => x.validate(w)?,
                 ComponentConfig::Collision(x) => x.validate()?,
+                ComponentConfig::ReachableLanes(x) => x.validate(w)?,
                 ComponentConfig::Dynamics(x) => x.validate()?,
             }
         }
@@ -119,6 +139,9 @@ impl ComponentsConfig {
                         Component::Commands(Box::new(x.init(w, device, rng)?))
                     }
                     ComponentConfig::Collision(x) => Component::Collision(x.init()?),
+                    ComponentConfig::ReachableLanes(x) => {
+                        Component::ReachableLanes(Box::new(x.init(w, device, rng)?))
+                    }
                     ComponentConfig::Dynamics(x) => Component::Dynamics(x.init()?),
                 })
             })
@@ -132,6 +155,7 @@ impl ComponentsConfig {
 pub enum Component<B: Backend> {
     Commands(Box<CommandComponent<B>>),
     Collision(CollisionLoss<B>),
+    ReachableLanes(Box<ReachableLanesComponent<B>>),
     Dynamics(DynamicsLoss<B>),
 }
 
@@ -141,6 +165,7 @@ macro_rules! each {
         match $c {
             Component::Commands($x) => $f,
             Component::Collision($x) => $f,
+            Component::ReachableLanes($x) => $f,
             Component::Dynamics($x) => $f,
         }
     };

@@ -37,7 +37,7 @@ use rand::SeedableRng;
 
 use crate::features::intention_points::IntentionPoints;
 use crate::features::Command;
-use crate::planning::{ComponentError, Components, ModelWidths};
+use crate::planning::{ComponentError, Components, ModelWidths, PolylineShape};
 use crate::scenario::ObjectType;
 
 /// Intention points per center-agent type, `k` each (agent frame, x forward), and optionally per
@@ -206,6 +206,15 @@ impl MtrConfig {
             encoder: self.encoder.d_model,
             decoder: self.decoder.d_model,
             queries: self.decoder.num_intention_points,
+            decoder_layers: self.decoder.num_decoder_layers,
+            decoder_heads: self.decoder.num_attn_head,
+            decoder_dropout: self.decoder.dropout,
+            map_decoder: self.decoder.map_d_model,
+            map_polyline: PolylineShape {
+                hidden: self.encoder.num_channel_in_mlp_map,
+                num_layers: self.encoder.num_layer_in_mlp_map,
+                num_pre_layers: self.encoder.num_layer_in_pre_mlp_map,
+            },
             vehicle_command_points: intention.vehicle_commands.clone(),
         }
     }
