@@ -122,7 +122,9 @@ pub struct ReachableLanes {
     pub polylines: Array,
     /// `[Nl, P]`
     pub mask: Array,
-    /// `[Nl, 3]` masked mean (x, y, 0): the token position.
+    /// `[Nl, 3]` masked mean of the valid points' (x, y, z), agent frame with z relative to the
+    /// agent's (as MTR's map polyline centers): the token position, so the scene encoder's 3-D
+    /// k-NN places a lane token where the map polyline over the same points lies.
     pub center: Array,
     /// Lane feature id of each polyline.
     pub lane_ids: Vec<i64>,
@@ -430,8 +432,8 @@ pub fn polylines_from_routes(
             Some(c) => bits & command_bit(c) != 0,
         }
     };
-    // (distance to the ranking point, features, mask count, lane id, world points)
-    let mut cands: Vec<(f64, Vec<f32>, usize, i64, Vec<(f64, f64)>)> = Vec::new();
+    // (distance to the ranking point, features, mask count, lane id, world points, mean rel. z)
+    let mut cands: Vec<(f64, Vec<f32>, usize, i64, Vec<(f64, f64)>, f32)> = Vec::new();
     let (ox, oy) = (cfg.center_offset[0] as f32, cfg.center_offset[1] as f32);
     for (li, cov) in best.iter().enumerate() {
         let Some(cov) = cov else { continue };
@@ -452,7 +454,7 @@ pub fn polylines_from_routes(
                 let end = (start + p).min(e);
                 let mut feat = vec![0.0f32; p * LANE_FEATURE_DIM];
                 let mut world = Vec::with_capacity(end - start);
-                let (mut sx, mut sy) = (0.0f32, 0.0f32);
+                let (mut sx, mut sy, mut sz) = (0.0f32, 0.0f32, 0.0f32);
                 let mut prev = None;
                 for (k, q) in (start..end).enumerate() {
                     let (x, y) = frame.to_local(l.xy[q].0 as f32, l.xy[q].1 as f32);
@@ -481,12 +483,13 @@ pub fn polylines_from_routes(
                     prev = Some((x, y));
                     sx += x;
                     sy += y;
+                    sz += l.lane.polyline[q].z as f32 - frame.z;
                     world.push(l.xy[q]);
                 }
                 let cnt = end - start;
                 let (cx, cy) = (sx / cnt as f32, sy / cnt as f32);
                 let d = ((cx - ox) as f64).hypot((cy - oy) as f64);
-                cands.push((d, feat, cnt, l.id, world));
+                cands.push((d, feat, cnt, l.id, world, sz / cnt as f32));
             }
             j = e;
         }
@@ -499,7 +502,7 @@ pub fn polylines_from_routes(
     out.polylines = Array::zeros(&[nl, p, LANE_FEATURE_DIM]);
     out.mask = Array::zeros(&[nl, p]);
     out.center = Array::zeros(&[nl, 3]);
-    for (i, (_, feat, cnt, id, world)) in cands.into_iter().enumerate() {
+    for (i, (_, feat, cnt, id, world, cz)) in cands.into_iter().enumerate() {
         out.polylines.slice_mut(&[i]).copy_from_slice(&feat);
         out.mask.slice_mut(&[i])[..cnt]
             .iter_mut()
@@ -511,7 +514,7 @@ pub fn polylines_from_routes(
         }
         out.center
             .slice_mut(&[i])
-            .copy_from_slice(&[sx / cnt as f32, sy / cnt as f32, 0.0]);
+            .copy_from_slice(&[sx / cnt as f32, sy / cnt as f32, cz]);
         out.lane_ids.push(id);
         out.world.push(world);
     }

@@ -7,6 +7,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::planning::ComponentsConfig;
 use crate::scenario::Scenario;
 
 use super::array::Array;
@@ -54,6 +55,23 @@ impl SampleConfig {
             command_visible_prob: visible,
             sdc_keeps_command,
             ..self.clone()
+        }
+    }
+
+    /// The features a model with `components` reads: with the reachable-lanes component,
+    /// reachable lanes on (this config's lane settings, else the defaults) and filtered by each
+    /// agent's visible command as the component says. Commands are left as they are: the filter
+    /// uses the command *after* the visibility draw, so with commands off or hidden (prediction
+    /// evaluation) every reachable lane is kept, and no ground-truth route leaks through the
+    /// lanes. Without the component: unchanged.
+    pub fn for_components(&self, components: &ComponentsConfig) -> Self {
+        match components.reachable_lanes() {
+            None => self.clone(),
+            Some(c) => SampleConfig {
+                reachable: Some(self.reachable.clone().unwrap_or_default()),
+                filter_lanes_by_command: c.filter_by_command,
+                ..self.clone()
+            },
         }
     }
 
@@ -136,4 +154,122 @@ pub fn command_indices(s: &MtrSample) -> Vec<usize> {
                 .index()
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::rngs::StdRng;
+    use rand::SeedableRng;
+
+    use super::*;
+    use crate::features::toy::t_junction;
+    use crate::planning::{ComponentConfig, ReachableLanesConfig};
+    use crate::scenario::MapFeatureKind;
+
+    /// The T junction with the SDC (track 0, center agent 0) ending its future heading west: a
+    /// left turn by its own future. The lanes are raised by 3 m (the agents stay at z 0.5).
+    fn left_turning_sdc() -> Scenario {
+        let mut s = t_junction();
+        let cur = s.current_time_index as usize;
+        for st in &mut s.tracks[0].states[cur + 1..] {
+            st.heading = std::f32::consts::PI;
+        }
+        for f in &mut s.map_features {
+            if let Some(MapFeatureKind::Lane(l)) = &mut f.kind {
+                l.polyline.iter_mut().for_each(|p| p.z += 3.0);
+            }
+        }
+        s
+    }
+
+    fn lanes_component(filter_by_command: bool) -> ComponentsConfig {
+        ComponentsConfig(vec![ComponentConfig::ReachableLanes(ReachableLanesConfig {
+            filter_by_command,
+            ..ReachableLanesConfig::default()
+        })])
+    }
+
+    /// Center agent 0's reachable-lane polylines in the sample (valid rows only) and its command.
+    fn sdc_lanes(s: &Scenario, cfg: &SampleConfig) -> (Vec<Vec<f32>>, Command) {
+        let mut rng = StdRng::seed_from_u64(0);
+        let x = build_sample(s, cfg, &mut rng).unwrap();
+        let (l, m) = (
+            x.reachable_lanes.as_ref().expect("lanes on"),
+            x.reachable_lanes_mask.as_ref().unwrap(),
+        );
+        let rows = (0..l.shape[1])
+            .filter(|&i| m.slice(&[0, i]).iter().any(|&v| v > 0.0))
+            .map(|i| l.slice(&[0, i]).to_vec())
+            .collect();
+        (rows, x.center_commands[0])
+    }
+
+    /// The lanes `reachable_lanes` gives agent 0 under `command` (the filter's own output).
+    fn direct(s: &Scenario, command: Option<Command>) -> Vec<Vec<f32>> {
+        let g = LaneGraph::new(s);
+        let r = reachable_lanes(
+            s,
+            &g,
+            0,
+            command,
+            &ReachableLaneConfig::default(),
+            &CommandConfig::default(),
+        );
+        (0..r.len()).map(|i| r.polylines.slice(&[i]).to_vec()).collect()
+    }
+
+    #[test]
+    fn for_components_filters_lanes_by_the_visible_command() {
+        let s = left_turning_sdc();
+        let base = SampleConfig {
+            commands: Some(CommandConfig::default()),
+            ..SampleConfig::default()
+        };
+        assert_eq!(base.for_components(&ComponentsConfig::default()), base);
+        let cfg = base.for_components(&lanes_component(true));
+        assert!(cfg.reachable.is_some() && cfg.filter_lanes_by_command);
+        let (all, left) = (direct(&s, None), direct(&s, Some(Command::LeftTurn)));
+        assert!(
+            !left.is_empty() && left.len() < all.len(),
+            "the left turn keeps {} of {} lanes",
+            left.len(),
+            all.len()
+        );
+        // Visible: only the left-turn route's lanes.
+        let (got, cmd) = sdc_lanes(&s, &cfg);
+        assert_eq!(cmd, Command::LeftTurn);
+        assert_eq!(got, left, "visible LeftTurn: the filtered lanes");
+        // Hidden by the teacher-student draw (the SDC too): the filter sees Unknown, keeps all.
+        let hidden = cfg.with_command_visibility(0.0, false);
+        let (got, cmd) = sdc_lanes(&s, &hidden);
+        assert_eq!(cmd, Command::Unknown);
+        assert_eq!(got, all, "hidden command: every reachable lane");
+        // The component without the filter: all lanes even with the command visible.
+        let (got, cmd) = sdc_lanes(&s, &base.for_components(&lanes_component(false)));
+        assert_eq!((got, cmd), (all, Command::LeftTurn));
+    }
+
+    /// Lane tokens sit at the lanes' elevation relative to the agent, like the map polyline
+    /// centers over the same points (the encoder's k-NN is 3-D).
+    #[test]
+    fn lane_token_z_is_the_relative_elevation_like_map_centers() {
+        let s = left_turning_sdc();
+        let cfg = SampleConfig::default().for_components(&lanes_component(true));
+        let x = build_sample(&s, &cfg, &mut StdRng::seed_from_u64(0)).unwrap();
+        let (c, m) = (
+            x.reachable_lanes_center.as_ref().unwrap(),
+            x.reachable_lanes_mask.as_ref().unwrap(),
+        );
+        let mut n = 0;
+        for i in 0..c.shape[1] {
+            if m.slice(&[0, i]).iter().any(|&v| v > 0.0) {
+                n += 1;
+                assert!((c.get(&[0, i, 2]) - 2.5).abs() < 1e-5, "lane {i} z");
+            }
+        }
+        assert!(n > 0);
+        // Some map polyline (a lane piece) has the same center z.
+        let mc = &x.map_polylines_center;
+        assert!((0..mc.shape[1]).any(|i| (mc.get(&[0, i, 2]) - 2.5).abs() < 1e-5));
+    }
 }
