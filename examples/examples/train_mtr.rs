@@ -98,6 +98,11 @@ fn main() -> Result<(), Box<dyn Error>> {
     if a.breakdown {
         let groups = behaviour_reports(&trainer.model, &val, &eval_sample)?;
         print!("{}", behaviour_table(&groups, ["mtr", "cv"]));
+        if given.is_some() {
+            let groups = behaviour_reports(&trainer.model, &val, &sample)?;
+            println!("commands given:");
+            print!("{}", behaviour_table(&groups, ["mtr", "cv"]));
+        }
         if let Some(line) = stationary_probe(&trainer.model, &val, &eval_sample) {
             println!("{line}");
         }

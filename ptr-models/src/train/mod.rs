@@ -22,6 +22,7 @@ pub mod mtr;
 pub mod mtr_diagnostics;
 pub mod mtr_eval;
 mod pixel_font;
+pub mod planning_eval;
 pub mod plot;
 mod progress;
 pub mod recipe;
@@ -35,6 +36,7 @@ pub use mtr::{
     evaluate_mtr, mtr_submission, predict_mtr, MtrBatchError, MtrEvalError, MtrEvaluation,
     MtrSource,
 };
+pub use planning_eval::{evaluate_planning, PlanningEvaluation};
 pub use plot::plot_log;
 pub use recipe::{Recipe, RecipeError, Schedule};
 pub use source::{BatchSource, Loaded, SkippedScene};

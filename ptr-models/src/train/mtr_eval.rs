@@ -35,6 +35,9 @@ pub enum MtrEvalError {
     /// The metrics (their errors name the scenario).
     #[error(transparent)]
     Metrics(#[from] EvalError),
+    /// The planning protocol (its errors name the scenario and step).
+    #[error(transparent)]
+    Planning(#[from] crate::metrics::planning::PlanningError),
 }
 
 /// The pictures' form of one batch's predictions on `scenario` (viz): per center agent found among
