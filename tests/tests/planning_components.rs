@@ -6,6 +6,9 @@
 //!   anchors, sends gradients through every seam it uses, and trains;
 //! - two components compose (commands + collision loss, the collision term entering the total
 //!   only from its scheduled progress);
+//! - the dynamics loss adds two head channels after MTR's 7 (with MTR's weights copied in, the 7
+//!   channels and MTR's losses are MTR's bit for bit; off before its start, the total is MTR's),
+//!   trains them, and enters the total with its scheduled weight;
 //! - a checkpoint of MTR + commands loads as that model and predicts identically;
 //! - bad component configs are errors naming the component and the field.
 
@@ -27,7 +30,8 @@ use ptr_models::models::mtr::{
     IntentionTable, Mtr, MtrConfig, MtrInput, MtrOutput, MtrTargets, NoHooks,
 };
 use ptr_models::planning::{
-    CollisionConfig, CommandStrategy, CommandsConfig, ComponentConfig, ComponentsConfig, LossWeight,
+    CollisionConfig, CommandStrategy, CommandsConfig, ComponentConfig, ComponentsConfig,
+    DynamicsConfig, LossWeight,
 };
 use ptr_models::scenario::ObjectType;
 use ptr_models::train::checkpoint::{save_checkpoint, TrainerState};
@@ -379,6 +383,144 @@ fn commands_and_collision_compose() {
         "{} vs {want}",
         on["loss"]
     );
+}
+
+/// Every parameter of `m` as host values by path.
+fn params_host<B: Backend, M: Module<B>>(m: &M) -> BTreeMap<String, Vec<f64>> {
+    struct H(BTreeMap<String, Vec<f64>>);
+    impl<B: Backend> ptr_core::nn::ParamVisitor<B> for H {
+        fn param<const D: usize>(&mut self, path: &str, p: &ptr_core::nn::Param<B, D>) {
+            self.0.insert(path.to_string(), p.val().to_vec_f64());
+        }
+    }
+    let mut h = H(BTreeMap::new());
+    m.visit("", &mut h);
+    h.0
+}
+
+/// Sets every parameter of `m` from `src` (MTR's); the regression heads' output layers, `e`
+/// channels wider per step, take MTR's 7 rows per step and keep their own extra rows.
+fn copy_mtr_params<B: Backend, M: Module<B>>(
+    m: &mut M,
+    src: &BTreeMap<String, Vec<f64>>,
+    e: usize,
+) -> usize {
+    struct C<'a>(&'a BTreeMap<String, Vec<f64>>, usize, usize);
+    impl<B: Backend> ParamVisitorMut<B> for C<'_> {
+        fn param<const D: usize>(&mut self, path: &str, p: &mut ptr_core::nn::Param<B, D>) {
+            let Some(from) = self.0.get(path) else { return };
+            let mut v = p.val().to_vec_f64();
+            if v.len() == from.len() {
+                v.clone_from(from);
+            } else {
+                // Rows [t, 7 + e] from [t, 7] (weight [out, in] row-major; bias: one column).
+                let e = self.1;
+                let cols = p.val().dims().get(1).copied().unwrap_or(1);
+                let rows = v.len() / cols;
+                assert_eq!(rows % (7 + e), 0, "{path}: {rows} rows");
+                for r in 0..rows {
+                    let (s, c) = (r / (7 + e), r % (7 + e));
+                    if c < 7 {
+                        let src = (s * 7 + c) * cols;
+                        v[r * cols..(r + 1) * cols].copy_from_slice(&from[src..src + cols]);
+                    }
+                }
+            }
+            let dev = p.val().device();
+            p.set(Tensor::from_vec(v, p.val().dims(), &dev));
+            self.2 += 1;
+        }
+    }
+    let mut c = C(src, e, 0);
+    m.visit_mut("", &mut c);
+    c.2
+}
+
+/// The dynamics loss on MTR: its 2 head channels follow MTR's 7 per step, and with MTR's
+/// weights copied in (the extra rows keep their own init) the 7 channels and every MTR loss are
+/// MTR's bit for bit: each output of the wider head Linear is the same dot product over the same
+/// inputs, and the GEMMs reduce over the inner dimension in an order that does not depend on
+/// the output width (the crate's AVX-512 sgemm: a fixed KC; faer: measured here). Off before its
+/// start:
+/// the total is MTR's and the extra rows get no gradient; on: the total is MTR's + 0.5 x the
+/// term, and both extra channels of every layer get finite non-zero gradients.
+#[test]
+fn dynamics_adds_two_head_channels_and_keeps_mtr_exact() {
+    let (batch, table, _) = command_data();
+    let dev = Default::default();
+    let mut base = MtrConfig::tiny();
+    base.encoder.dropout = 0.0;
+    base.decoder.dropout = 0.0;
+    let mut cfg = base.clone();
+    cfg.components = ComponentsConfig(vec![ComponentConfig::Dynamics(DynamicsConfig {
+        weight: LossWeight {
+            weight: 0.5,
+            on_from: 0.5,
+            ramp: 0.0,
+        },
+        ..DynamicsConfig::default()
+    })]);
+    let plain: Mtr<A> = base.init(table.clone(), &dev, 4);
+    let mut dynm: Mtr<A> = cfg.init(table, &dev, 4);
+    let from = params_host(&plain);
+    assert_eq!(copy_mtr_params(&mut dynm, &from, 2), from.len());
+    let (plain, dynm) = (plain.require_grad().train(), dynm.require_grad().train());
+    let input = MtrInput::<A>::from_batch(&batch, &dev);
+    let (op, od) = (plain.forward(&input), dynm.forward(&input));
+    let steps = op.layers[0].trajs.dims()[2];
+    for (l, (x, y)) in op.layers.iter().zip(&od.layers).enumerate() {
+        assert_eq!(host(&x.trajs), host(&y.trajs), "layer {l}: the 7 channels");
+        let e = y.extra.as_ref().expect("dynamics: extra channels");
+        assert_eq!(e.dims()[2..], [steps, 2], "layer {l}");
+    }
+    let step = |m: &Mtr<A>, at: u64| {
+        TrainModel::train_loss(m, &batch, &TrainContext::new(0, 0, at, Some(100)))
+    };
+    let (_, sp) = step(&plain, 20);
+    let (toff, soff) = step(&dynm, 20);
+    assert_eq!(soff["loss_dynamics/weight"], 0.0);
+    assert_eq!(soff["loss_dynamics"], 0.0);
+    for (k, v) in &sp {
+        assert_eq!(soff[k], *v, "{k}: off vs MTR");
+    }
+    let (ton, son) = step(&dynm, 60);
+    assert_eq!(son["loss_dynamics/weight"], 0.5);
+    let dynamics = son["loss_dynamics"];
+    assert!(
+        dynamics > 0.0 && dynamics.is_finite(),
+        "dynamics {dynamics}"
+    );
+    let want = sp["loss"] + 0.5 * dynamics;
+    assert!(
+        (son["loss"] - want).abs() <= 1e-5 * want,
+        "{} vs {want}",
+        son["loss"]
+    );
+    // Gradients of the extra rows (step s: rows 9 s + 7, 9 s + 8 of the output layer).
+    let extra_rows = |g: &ptr_core::autodiff::Gradients<CpuBackend<f32>>, l: usize| {
+        let path = format!("motion_decoder.motion_reg_heads.{l}.6.weight");
+        let w = grad_of(&dynm, g, &path);
+        let cols = w.len() / (steps * 9);
+        let row = |r: usize| w[r * cols..(r + 1) * cols].to_vec();
+        let yaw: Vec<f64> = (0..steps).flat_map(|s| row(9 * s + 7)).collect();
+        let speed: Vec<f64> = (0..steps).flat_map(|s| row(9 * s + 8)).collect();
+        (yaw, speed)
+    };
+    let (goff, gon) = (toff.backward(), ton.backward());
+    for l in 0..cfg.decoder.num_decoder_layers {
+        let (y, v) = extra_rows(&goff, l);
+        assert!(
+            y.iter().chain(&v).all(|&x| x == 0.0),
+            "layer {l}: off but trained"
+        );
+        let (y, v) = extra_rows(&gon, l);
+        for (what, g) in [("yaw", &y), ("speed", &v)] {
+            assert!(
+                g.iter().all(|x| x.is_finite()) && g.iter().any(|&x| x != 0.0),
+                "layer {l}: {what} rows without a finite non-zero gradient"
+            );
+        }
+    }
 }
 
 /// MTR + commands saved as a checkpoint loads as MTR + commands (config and intention points

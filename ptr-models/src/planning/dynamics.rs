@@ -215,14 +215,15 @@ mod tests {
     fn matches_a_hand_computed_case_and_ignores_invalid_steps() {
         let h = std::f64::consts::FRAC_PI_2;
         let ys = t4(vec![0.0, 10.0, h, 10.0].repeat(2), [1, 2, 2, 2]);
-        let pos = t4(
-            vec![1.0, 0.5, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0],
-            [1, 2, 2, 2],
-        );
+        let pos = t4(vec![1.0, 0.5, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0], [1, 2, 2, 2]);
         let all = dynamics_loss(&pos, &ys, &mask(vec![true, true], [1, 2]), 0.1, false);
         assert!((all.scalar_f64() - 1.25 / 4.0).abs() < 1e-12, "{:?}", all);
         let first = dynamics_loss(&pos, &ys, &mask(vec![true, false], [1, 2]), 0.1, false);
-        assert!((first.scalar_f64() - 0.25 / 2.0).abs() < 1e-12, "{:?}", first);
+        assert!(
+            (first.scalar_f64() - 0.25 / 2.0).abs() < 1e-12,
+            "{:?}",
+            first
+        );
         // A second agent with no valid step adds nothing to the sum nor to the count.
         let ys2 = t4([ys.to_vec_f64(), vec![0.0; 8]].concat(), [2, 2, 2, 2]);
         let pos2 = t4([pos.to_vec_f64(), vec![5.0; 8]].concat(), [2, 2, 2, 2]);
@@ -234,32 +235,54 @@ mod tests {
     }
 
     /// f64 central differences (ptr-core's gradcheck tolerances) of the loss w.r.t. positions,
-    /// yaw and speed, with one invalid step, both with and without detached positions (then the
-    /// positions' gradient is exactly 0, which the check also compares).
+    /// yaw and speed, with one invalid step per agent.
     #[test]
     fn gradcheck_positions_yaw_and_speed() {
         type AD = Autodiff<B>;
         let d = Default::default();
         let (b, k, t) = (2, 2, 3);
         let valid = vec![true, false, true, true, true, false];
-        for detach in [false, true] {
-            let inputs = [
-                Input::random(&[b * k * t * 2], 1, -2.0, 2.0),
-                Input::random(&[b * k * t], 2, -3.0, 3.0),
-                Input::random(&[b * k * t], 3, -12.0, 12.0),
-            ];
-            let valid = valid.clone();
-            check::<B>("dynamics_loss", &inputs, &d, move |xs| {
-                let pos: Tensor<AD, 4> = xs[0].reshape([b, k, t, 2]);
-                let yaw: Tensor<AD, 4> = xs[1].reshape([b, k, t, 1]);
-                let speed: Tensor<AD, 4> = xs[2].reshape([b, k, t, 1]);
-                let ys = Tensor::cat(&[yaw, speed], 3);
-                let m = BoolTensor::<AD, 2>::from_vec(valid.clone(), [b, t], &d);
-                let l = dynamics_loss(&pos, &ys, &m, 0.1, detach);
-                // A nonlinear read-out so the check also sees the loss's own scale.
-                l.mul(&l).add(&l)
-            });
-        }
+        let inputs = [
+            Input::random(&[b * k * t * 2], 1, -2.0, 2.0),
+            Input::random(&[b * k * t], 2, -3.0, 3.0),
+            Input::random(&[b * k * t], 3, -12.0, 12.0),
+        ];
+        check::<B>("dynamics_loss", &inputs, &d, move |xs| {
+            let pos: Tensor<AD, 4> = xs[0].reshape([b, k, t, 2]);
+            let yaw: Tensor<AD, 4> = xs[1].reshape([b, k, t, 1]);
+            let speed: Tensor<AD, 4> = xs[2].reshape([b, k, t, 1]);
+            let ys = Tensor::cat(&[yaw, speed], 3);
+            let m = BoolTensor::<AD, 2>::from_vec(valid.clone(), [b, t], &d);
+            let l = dynamics_loss(&pos, &ys, &m, 0.1, false);
+            // A nonlinear read-out so the check also sees the loss's own scale.
+            l.mul(&l).add(&l)
+        });
+    }
+
+    /// `detach_positions`: the same value, no gradient to the positions, the same gradient to
+    /// yaw and speed as without detaching (their path does not go through the positions).
+    #[test]
+    fn detached_positions_get_no_gradient() {
+        type AD = Autodiff<B>;
+        let d = Default::default();
+        let leaf = |seed, lo, hi| {
+            let v = Input::random(&[8], seed, lo, hi).values;
+            Tensor::<AD, 4>::from_vec(v, [1, 1, 4, 2], &d).require_grad()
+        };
+        let (pos, ys) = (leaf(4, -2.0, 2.0), leaf(5, -3.0, 3.0));
+        let m = BoolTensor::<AD, 2>::from_vec(vec![true; 4], [1, 4], &d);
+        let run = |detach| {
+            let l = dynamics_loss(&pos, &ys, &m, 0.1, detach);
+            let g = l.backward();
+            let gp = pos.grad(&g).map(|t| t.to_vec_f64());
+            (l.scalar_f64(), gp, ys.grad(&g).unwrap().to_vec_f64())
+        };
+        let (l0, gp0, gy0) = run(false);
+        let (l1, gp1, gy1) = run(true);
+        assert_eq!(l0, l1);
+        assert!(gp0.is_some_and(|g| g.iter().any(|&x| x != 0.0)));
+        assert!(gp1.is_none_or(|g| g.iter().all(|&x| x == 0.0)), "detached");
+        assert_eq!(gy0, gy1);
     }
 
     #[test]
