@@ -42,6 +42,11 @@ use super::seams::{LossTerm, LossView, PlanningComponent};
 use super::set::ComponentError;
 use crate::train::TrainContext;
 
+/// Extra head channels per step: yaw, speed.
+pub const HEAD_CHANNELS: usize = 2;
+/// The speed's index among them (m/s: an output in metres per second, like the positions).
+pub const SPEED_CHANNEL: usize = 1;
+
 fn default_weight() -> LossWeight {
     LossWeight::constant(0.5)
 }
@@ -102,7 +107,7 @@ impl<B: Backend> Module<B> for DynamicsLoss<B> {
 /// yaw, 1 speed): the cumulative sum of `v_t dt (cos theta_t, sin theta_t)` over steps.
 pub fn integrate<B: Backend>(yaw_speed: &Tensor<B, 4>, dt: f64) -> Tensor<B, 4> {
     let yaw = yaw_speed.narrow(3, 0, 1);
-    let step = yaw_speed.narrow(3, 1, 1).mul_scalar(dt);
+    let step = yaw_speed.narrow(3, SPEED_CHANNEL, 1).mul_scalar(dt);
     Tensor::cat(&[step.mul(&yaw.cos()), step.mul(&yaw.sin())], 3).cumsum(2)
 }
 
@@ -133,7 +138,7 @@ impl<B: Backend> PlanningComponent<B> for DynamicsLoss<B> {
     }
 
     fn head_channels(&self) -> usize {
-        2
+        HEAD_CHANNELS
     }
 
     fn losses(&self, view: &LossView<'_, B>, ctx: &TrainContext) -> Vec<LossTerm<B>> {

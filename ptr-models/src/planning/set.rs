@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 
 use super::collision::{CollisionConfig, CollisionLoss};
 use super::commands::{CommandComponent, CommandsConfig};
-use super::lanes::{PolylineShape, ReachableLanesComponent, ReachableLanesConfig};
 use super::dynamics::{DynamicsConfig, DynamicsLoss};
+use super::lanes::{PolylineShape, ReachableLanesComponent, ReachableLanesConfig};
 use super::seams::{
     BranchQuery, CenterAgents, ComponentInputs, LossTerm, LossView, PlanningComponent, QueryInit,
     TokenSet,
@@ -74,6 +74,17 @@ impl ComponentConfig {
             ComponentConfig::Collision(_) => "collision",
             ComponentConfig::ReachableLanes(_) => "reachable_lanes",
             ComponentConfig::Dynamics(_) => "dynamics",
+        }
+    }
+
+    /// The extra per-step head channels the built component adds (its
+    /// `PlanningComponent::head_channels`), known from the config (learning-rate groups).
+    pub fn head_channels(&self) -> usize {
+        match self {
+            ComponentConfig::Dynamics(_) => super::dynamics::HEAD_CHANNELS,
+            ComponentConfig::Commands(_)
+            | ComponentConfig::Collision(_)
+            | ComponentConfig::ReachableLanes(_) => 0,
         }
     }
 }

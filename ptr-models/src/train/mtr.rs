@@ -21,7 +21,7 @@ use crate::features::sample::{build_sample, SampleConfig};
 use crate::loss::mtr_loss;
 use crate::models::mtr::hooks::loss_view;
 use crate::models::mtr::{Mtr, MtrHooks, MtrInput, MtrTargets};
-use crate::planning::CommandVisibility;
+use crate::planning::{dynamics, CommandVisibility, ComponentConfig};
 use crate::scenario::Scenario;
 
 pub use super::mtr_eval::{
@@ -210,7 +210,9 @@ impl BatchSource<MtrBatch> for MtrSource {
 /// rows of the trajectory regressors' output layers that emit metres (the positions `mu_x, mu_y`
 /// and velocities `vx, vy` of every step; not `log_std`, `rho`), in the last Linear of every
 /// decoder layer's `motion_reg_heads` and of the `dense_future_head`, at `factor` times the
-/// learning rate.
+/// learning rate. The components' head channels follow the 7 of each step in the decoder heads
+/// (list order, `planning::set`), so the period there is 7 plus their count, and the dynamics
+/// speed channel (m/s) takes the factor too; the dense head has no extra channels.
 ///
 /// Why: those rows emit up to ~90 m at 8 s from unit-scale features; under Adam a weight moves
 /// about `lr` per step, so from PyTorch's default init the output scale takes thousands of steps
@@ -223,16 +225,34 @@ pub fn mtr_output_lr_groups(
 ) -> Vec<super::trainer::LrGroup> {
     // `build_mlps` with BatchNorm: [Linear, BN, ReLU] per hidden layer, so the last Linear of a
     // 3-layer head is Sequential index 6; its outputs are [t, 7] row-major.
-    let group = |prefix: String| super::trainer::LrGroup {
+    let group = |prefix: String, row_period: usize, rows: &[usize]| super::trainer::LrGroup {
         prefix,
         factor,
-        row_period: 7,
-        rows: vec![0, 1, 5, 6],
+        row_period,
+        rows: rows.to_vec(),
     };
+    let metres = [0, 1, 5, 6];
+    let (mut period, mut rows) = (7, metres.to_vec());
+    for c in &cfg.components.0 {
+        if let ComponentConfig::Dynamics(_) = c {
+            rows.push(period + dynamics::SPEED_CHANNEL);
+        }
+        period += c.head_channels();
+    }
     let mut g: Vec<_> = (0..cfg.decoder.num_decoder_layers)
-        .map(|l| group(format!("motion_decoder.motion_reg_heads.{l}.6.")))
+        .map(|l| {
+            group(
+                format!("motion_decoder.motion_reg_heads.{l}.6."),
+                period,
+                &rows,
+            )
+        })
         .collect();
-    g.push(group("motion_decoder.dense_future_head.6.".into()));
+    g.push(group(
+        "motion_decoder.dense_future_head.6.".into(),
+        7,
+        &metres,
+    ));
     g
 }
 
@@ -241,6 +261,43 @@ mod tests {
     use super::*;
     use crate::scenario::synth::{generate_dataset, SynthConfig};
     use crate::scenario::ObjectType;
+
+    /// With the dynamics component the decoder heads' rows repeat every 9 (7 + yaw, speed) and
+    /// the speed row takes the factor; the dense head keeps period 7. The periods divide the
+    /// built model's output layers (a period of 7 on a 9-wide head would scale the wrong rows).
+    #[test]
+    fn lr_groups_follow_the_components_head_channels() {
+        use crate::models::mtr::{IntentionTable, Mtr, MtrConfig};
+        use crate::planning::{ComponentsConfig, DynamicsConfig};
+        use ptr_backend_cpu::CpuBackend;
+        let mut cfg = MtrConfig::tiny();
+        cfg.components =
+            ComponentsConfig(vec![ComponentConfig::Dynamics(DynamicsConfig::default())]);
+        let groups = mtr_output_lr_groups(&cfg, 20.0);
+        let m: Mtr<CpuBackend<f32>> = cfg.init(IntentionTable::fan(16), &Default::default(), 0);
+        let shapes = m.param_shapes();
+        let t = cfg.decoder.num_future_frames;
+        for g in &groups {
+            let dense = g.prefix.contains("dense");
+            let (period, rows) = if dense {
+                (7, vec![0, 1, 5, 6])
+            } else {
+                (9, vec![0, 1, 5, 6, 8])
+            };
+            assert_eq!((g.row_period, &g.rows), (period, &rows), "{}", g.prefix);
+            let (_, dims) = shapes
+                .iter()
+                .find(|(p, _)| p.starts_with(&g.prefix) && p.ends_with("weight"))
+                .unwrap_or_else(|| panic!("no weight under {}", g.prefix));
+            if !dense {
+                assert_eq!(dims[0], t * period, "{}", g.prefix);
+            }
+        }
+        assert_eq!(
+            mtr_output_lr_groups(&MtrConfig::tiny(), 20.0)[0].row_period,
+            7
+        );
+    }
 
     /// A scene whose tracks to predict are all of a type MTR does not predict cannot be
     /// featurised: it is dropped from its batch and named, the other scene is batched; a batch of
