@@ -144,12 +144,15 @@ impl TrainArgs {
 
     /// With `--commands`: the command component added to `cfg`, commands on (all visible) in
     /// `sample`; returns the training visibility schedule and the prediction-evaluation features
-    /// (every command unknown). Without: `(None, sample)`.
+    /// (every command unknown). Without: `(None, sample)`. Either way both feature configs carry
+    /// what `cfg`'s components read (`SampleConfig::for_components`: reachable lanes, filtered by
+    /// the visible command, so the prediction evaluation keeps every lane).
     pub fn apply_commands(
         &self,
         cfg: &mut MtrConfig,
         sample: &mut SampleConfig,
     ) -> Result<(Option<CommandVisibility>, SampleConfig), Box<dyn Error>> {
+        *sample = sample.for_components(&cfg.components);
         let Some(name) = &self.commands else {
             return Ok((None, sample.clone()));
         };

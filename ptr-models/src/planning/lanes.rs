@@ -340,3 +340,223 @@ impl<B: Backend> PlanningComponent<B> for ReachableLanesComponent<B> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::Command;
+    use crate::planning::{CenterAgents, ComponentConfig, ComponentsConfig};
+    use crate::scenario::ObjectType;
+    use ptr_backend_cpu::CpuBackend;
+    use rand::{Rng, SeedableRng};
+
+    type B = CpuBackend<f32>;
+
+    fn widths() -> ModelWidths {
+        ModelWidths {
+            encoder: 16,
+            decoder: 32,
+            queries: 4,
+            decoder_layers: 2,
+            decoder_heads: 2,
+            decoder_dropout: 0.0,
+            map_decoder: 16,
+            map_polyline: PolylineShape {
+                hidden: 8,
+                num_layers: 3,
+                num_pre_layers: 1,
+            },
+            vehicle_command_points: None,
+        }
+    }
+
+    fn field(c: ReachableLanesConfig) -> &'static str {
+        match c.validate(&widths()) {
+            Err(ComponentError::Config {
+                component: "reachable_lanes",
+                field,
+                ..
+            }) => field,
+            other => panic!("{c:?}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn config_defaults_serde_and_errors_naming_the_field() {
+        let d = ReachableLanesConfig::default();
+        assert!(d.filter_by_command);
+        d.validate(&widths()).unwrap();
+        // Defaults resolve to the host model's map PointNet and map-branch widths.
+        let r = d.resolve(&widths());
+        assert_eq!((r.pointnet, r.d_model, r.num_heads), (widths().map_polyline, 16, 2));
+        let list = ComponentsConfig(vec![ComponentConfig::ReachableLanes(d.clone())]);
+        let json = serde_json::to_string(&list).unwrap();
+        assert_eq!(json, r#"[{"reachable_lanes":{"filter_by_command":true}}]"#);
+        let back: ComponentsConfig = serde_json::from_str(r#"[{"reachable_lanes":{}}]"#).unwrap();
+        assert_eq!(back, list);
+        let e = serde_json::from_str::<ComponentsConfig>(r#"[{"reachable_lanes":{"hiden":8}}]"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hiden"), "{e}");
+        let with = |f: fn(&mut ReachableLanesConfig)| {
+            let mut c = ReachableLanesConfig::default();
+            f(&mut c);
+            c
+        };
+        assert_eq!(field(with(|c| c.hidden = Some(0))), "hidden");
+        assert_eq!(field(with(|c| c.num_pre_layers = Some(0))), "num_pre_layers");
+        assert_eq!(field(with(|c| c.num_layers = Some(1))), "num_layers");
+        assert_eq!(field(with(|c| c.d_model = Some(6))), "d_model");
+        assert_eq!(field(with(|c| c.num_heads = Some(3))), "num_heads");
+        assert_eq!(field(with(|c| c.dropout = Some(1.0))), "dropout");
+    }
+
+    /// Random lanes `[b, nl, p, 9]` with point masks, and their centers.
+    fn lanes(
+        b: usize,
+        nl: usize,
+        p: usize,
+        valid: impl Fn(usize, usize, usize) -> bool,
+        seed: u64,
+    ) -> (Tensor<B, 4>, BoolTensor<B, 3>, Tensor<B, 3>) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let dev = Default::default();
+        let n = b * nl * p * LANE_FEATURE_DIM;
+        let x: Vec<f32> = (0..n).map(|_| rng.random_range(-5.0..5.0)).collect();
+        let m: Vec<bool> = (0..b * nl * p)
+            .map(|i| valid(i / (nl * p), (i / p) % nl, i % p))
+            .collect();
+        let c: Vec<f32> = (0..b * nl * 3).map(|_| rng.random_range(-20.0..20.0)).collect();
+        (
+            Tensor::from_vec(x, [b, nl, p, LANE_FEATURE_DIM], &dev),
+            BoolTensor::from_vec(m, [b, nl, p], &dev),
+            Tensor::from_vec(c, [b, nl, 3], &dev),
+        )
+    }
+
+    const TYPES: [ObjectType; 2] = [ObjectType::Vehicle, ObjectType::Vehicle];
+    const CMDS: [Command; 2] = [Command::Unknown, Command::LeftTurn];
+    const IDX: [usize; 2] = [0, 0];
+
+    fn center() -> CenterAgents<'static> {
+        CenterAgents {
+            types: &TYPES,
+            commands: &CMDS,
+            agent_index: &IDX,
+        }
+    }
+
+    fn component() -> ReachableLanesComponent<B> {
+        let mut rng = StdRng::seed_from_u64(1);
+        ReachableLanesConfig::default()
+            .init(&widths(), &Default::default(), &mut rng)
+            .unwrap()
+    }
+
+    fn token_sets(
+        c: &ReachableLanesComponent<B>,
+        lanes: Option<(&Tensor<B, 4>, &BoolTensor<B, 3>, &Tensor<B, 3>)>,
+    ) -> Vec<TokenSet<B>> {
+        let dev = Default::default();
+        c.token_sets(&ComponentInputs {
+            center: center(),
+            num_agents: 1,
+            history_steps: 11,
+            reachable_lanes: lanes,
+            device: &dev,
+        })
+    }
+
+    /// The branch at `layer` for K = 4 queries with fixed content and positions.
+    fn branch(c: &ReachableLanesComponent<B>, tokens: &[TokenSet<B>], layer: usize) -> Vec<f32> {
+        let dev = Default::default();
+        let mut rng = StdRng::seed_from_u64(2);
+        let mut t = |d: usize| {
+            let v: Vec<f32> = (0..2 * 4 * d).map(|_| rng.random_range(-1.0..1.0)).collect();
+            Tensor::<B, 3>::from_vec(v, [2, 4, d], &dev)
+        };
+        let (content, pos, dynamic) = (t(32), t(32), t(2));
+        let out = c
+            .branch(&BranchQuery {
+                layer,
+                content: &content,
+                query_pos: &pos,
+                dynamic_center: &dynamic.mul_scalar(30.0),
+                tokens,
+                center: center(),
+            })
+            .expect("a branch output");
+        assert_eq!(out.dims(), [2, 4, 32]);
+        out.to_vec_f32()
+    }
+
+    #[test]
+    fn lane_tokens_and_the_branch_read_only_valid_lanes() {
+        let c = component();
+        assert_eq!(PlanningComponent::<B>::branch_width(&c), 32);
+        let paths: Vec<String> = c.param_shapes().into_iter().map(|(p, _)| p).collect();
+        for want in [
+            "polyline_encoder.pre_mlps",
+            "in_proj",
+            "decoder_layers.1.ca_qpos_proj",
+            "query_content_mlps.1",
+            "query_embed_mlp",
+            "out_proj.1",
+        ] {
+            assert!(paths.iter().any(|p| p.starts_with(want)), "{want}: {paths:?}");
+        }
+        // Row 1's lane 2 has no valid point; row 0's lane 1 has two.
+        let valid = |b: usize, l: usize, p: usize| !(b == 1 && l == 2) && (l != 1 || p < 2);
+        let (x, m, ctr) = lanes(2, 3, 5, valid, 3);
+        let sets = token_sets(&c, Some((&x, &m, &ctr)));
+        assert_eq!(sets.len(), 1);
+        let s = &sets[0];
+        assert_eq!(s.feature.dims(), [2, 3, 16]);
+        assert_eq!(s.pos.to_vec_f32(), ctr.to_vec_f32(), "positions: the centers");
+        assert_eq!(
+            s.valid.to_vec(),
+            vec![true, true, true, true, true, false]
+        );
+        let f = s.feature.to_vec_f32();
+        assert!(f[5 * 16..].iter().all(|&v| v == 0.0), "invalid lane token");
+        // The branch reads row r's valid lanes only: changing row 0's lane 0 changes row 0's
+        // output and not row 1's; changing row 1's invalid lane 2 changes nothing.
+        let feat = |edit: &dyn Fn(&mut [f32])| {
+            let mut v = f.clone();
+            edit(&mut v);
+            vec![TokenSet {
+                feature: Tensor::from_vec(v, [2, 3, 16], &Default::default()),
+                ..s.clone()
+            }]
+        };
+        for layer in [0, 1] {
+            let base = branch(&c, &sets, layer);
+            assert!(base.iter().all(|v| v.is_finite()));
+            let (row0, row1) = base.split_at(4 * 32);
+            let moved = branch(&c, &feat(&|v| v[0..16].iter_mut().for_each(|x| *x += 1.0)), layer);
+            assert!(
+                row0.iter().zip(&moved[..4 * 32]).any(|(a, b)| (a - b).abs() > 1e-4),
+                "layer {layer}: row 0 ignores its lane 0"
+            );
+            assert_eq!(&moved[4 * 32..], row1, "layer {layer}: row 1 sees row 0");
+            let dead = branch(&c, &feat(&|v| v[5 * 16..].iter_mut().for_each(|x| *x = 9.0)), layer);
+            assert_eq!(dead, base, "layer {layer}: an invalid lane is read");
+        }
+    }
+
+    #[test]
+    fn a_batch_whose_agents_have_no_lane_gets_one_invalid_token() {
+        let c = component();
+        let (x, m, ctr) = lanes(2, 0, 5, |_, _, _| true, 4);
+        let s = &token_sets(&c, Some((&x, &m, &ctr)))[0];
+        assert_eq!(s.feature.dims(), [2, 1, 16]);
+        assert_eq!(s.valid.to_vec(), vec![false, false]);
+        assert!(branch(&c, std::slice::from_ref(s), 0).iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    #[should_panic(expected = "the batch has no reachable lanes")]
+    fn a_batch_without_lanes_is_an_error_naming_them() {
+        token_sets(&component(), None);
+    }
+}

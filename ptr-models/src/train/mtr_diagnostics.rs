@@ -63,6 +63,7 @@ pub fn stationary_probe<B: Backend, H: MtrHooks<B>>(
     let subsets = behaviour_subsets(val);
     let scenes: Vec<Scenario> = subsets["stationary"].iter().take(16).cloned().collect();
     let mut rng = StdRng::seed_from_u64(0);
+    let sample = &sample.for_components(&model.config.components);
     let samples: Vec<_> = scenes
         .iter()
         .filter_map(|s| build_sample(s, sample, &mut rng).ok())

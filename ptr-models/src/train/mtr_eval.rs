@@ -105,6 +105,8 @@ pub fn predict_mtr<B: Backend, H: MtrHooks<B>>(
 > {
     let mut m = model.clone();
     m.set_training(false);
+    // The inputs the model's components read (reachable lanes).
+    let sample = &sample.for_components(&m.config.components);
     let device = module_device(&m);
     let n_modes = m.config.decoder.num_motion_modes;
     let thresh = m.config.decoder.nms_dist_thresh;
