@@ -5,7 +5,11 @@
 //! ptr forward --model mtr --config official-small --weights mtr_small_seed0.safetensors \
 //!     --inputs inputs.safetensors --out outputs.safetensors
 //! ptr forward --model mtr --weights runs/imported --inputs inputs.safetensors --out o.safetensors
+//! ptr forward --model ptr --config official-small --components none --weights W --inputs I --out O
 //! ```
+//! `--model ptr` takes the PTR config of `--config` (MTR plus every planning component);
+//! `--components none|all|a,b` keeps none, all, or the listed ones of them (`none` is MTR, so an
+//! official MTR state_dict reproduces the official outputs through the PTR path too).
 //! `--weights` is an official state_dict as safetensors (PyTorch names, loaded strictly; needs
 //! `--config`) or a checkpoint directory (`ptr import-mtr` or training; its own config). The inputs
 //! are `input.*` tensors (`ptr features` or the official pipeline). Intention points: from
@@ -33,12 +37,15 @@ use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrInput, MtrTarge
 
 #[derive(Parser, Debug)]
 pub struct Args {
-    /// Model family (mtr).
+    /// Model family: mtr, or ptr (MTR plus every planning component).
     #[arg(long, default_value = "mtr")]
     pub model: String,
     /// Config name (full, official-small, small, tiny) or a JSON file; required with a weights file.
     #[arg(long)]
     pub config: Option<String>,
+    /// Of the config's planning components keep `none`, `all` (default) or a comma list of names.
+    #[arg(long, default_value = "all")]
+    pub components: String,
     /// Official state_dict (.safetensors) or a checkpoint directory.
     #[arg(long)]
     pub weights: PathBuf,
@@ -61,19 +68,42 @@ pub fn config(name: &str) -> Result<MtrConfig, Box<dyn Error>> {
     Ok(MtrConfig::named_or_file(name).map_err(|e| format!("--config: {e}"))?)
 }
 
-/// The model of `--weights` (file + config, or checkpoint directory).
+/// `cfg` with only the components `which` names: `none`, `all`, or a comma list.
+pub fn select_components(mut cfg: MtrConfig, which: &str) -> Result<MtrConfig, Box<dyn Error>> {
+    match which {
+        "all" => {}
+        "none" => cfg.components.0.clear(),
+        list => {
+            let want: Vec<&str> = list.split(',').map(str::trim).collect();
+            let have: Vec<&str> = cfg.components.0.iter().map(|c| c.name()).collect();
+            if let Some(bad) = want.iter().find(|w| !have.contains(w)) {
+                return Err(format!(
+                    "--components: `{bad}` is not a component of config `{}` (it has: {})",
+                    cfg.name,
+                    have.join(", ")
+                )
+                .into());
+            }
+            cfg.components.0.retain(|c| want.contains(&c.name()));
+        }
+    }
+    Ok(cfg)
+}
+
+/// The model of `--weights` (file + `want`, the config it must have; or a checkpoint directory,
+/// which holds its own config: `want`, if given, must equal it).
 pub fn load_model<B: Backend>(
     weights: &Path,
-    config_name: Option<&str>,
+    want: Option<&MtrConfig>,
     points: Option<&IntentionPoints>,
 ) -> Result<Mtr<B>, Box<dyn Error>> {
     if weights.is_dir() {
         let m = load_mtr_checkpoint::<B>(weights, points)?;
-        if let Some(c) = config_name {
-            let want = config(c)?;
-            if want != m.config {
+        if let Some(want) = want {
+            if *want != m.config {
                 return Err(format!(
-                    "--config {c} differs from the checkpoint's config `{}` ({})",
+                    "--config {} differs from the checkpoint's config `{}` ({})",
+                    want.name,
                     m.config.name,
                     weights.display()
                 )
@@ -82,12 +112,12 @@ pub fn load_model<B: Backend>(
         }
         return Ok(m);
     }
-    let c = config(config_name.ok_or("--config is required with a weights file")?)?;
+    let c = want.ok_or("--config is required with a weights file")?;
     let points = points.ok_or(
         "no intention points: give --intention-points (the inputs hold no const.intention_points.*)",
     )?;
     let table = IntentionTable::from_points(points, c.decoder.num_intention_points)?;
-    let mut m: Mtr<B> = c.init(table, &B::Device::default(), 0);
+    let mut m: Mtr<B> = c.try_init(table, &B::Device::default(), 0)?;
     load_official_state_dict(&mut m, weights)?;
     Ok(m)
 }
@@ -97,7 +127,14 @@ fn forward<B: Backend>(args: &Args, inputs: &TensorFile) -> Result<TensorFile, B
         Some(p) => Some(IntentionPoints::load(p)?),
         None => intention_points_from_tensors(inputs),
     };
-    let model = load_model::<B>(&args.weights, args.config.as_deref(), points.as_ref())?;
+    let want = match &args.config {
+        Some(c) => Some(select_components(
+            super::info::model_config(&args.model, c)?,
+            &args.components,
+        )?),
+        None => None,
+    };
+    let model = load_model::<B>(&args.weights, want.as_ref(), points.as_ref())?;
     let batch = batch_from_official_tensors(inputs, &args.inputs)?;
     let device = B::Device::default();
     let input = MtrInput::<B>::from_batch(&batch, &device);
@@ -138,8 +175,8 @@ fn scalar(v: f64) -> HostTensor {
 }
 
 pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
-    if args.model != "mtr" {
-        return Err(format!("--model {}: unknown model (known: mtr)", args.model).into());
+    if args.model != "mtr" && args.model != "ptr" {
+        return Err(format!("--model {}: unknown model (known: mtr, ptr)", args.model).into());
     }
     let inputs = read_safetensors(&args.inputs)?;
     let file = match args.backend.as_str() {

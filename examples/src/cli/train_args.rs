@@ -96,6 +96,10 @@ pub struct TrainArgs {
     /// what the commands can tell the model).
     #[arg(long, default_value = "paper", requires = "commands")]
     pub command_schedule: String,
+    /// With --commands: keep the per-type intention points for every agent instead of the
+    /// command-specific sets (the "command-specific clustering" ablation).
+    #[arg(long, requires = "commands")]
+    pub no_command_points: bool,
 }
 
 impl TrainArgs {
@@ -160,9 +164,10 @@ impl TrainArgs {
             .ok_or_else(|| format!("--commands {name}: expected preset, onehot or mlp"))?;
         cfg.components
             .0
-            .push(ComponentConfig::Commands(CommandsConfig::with_strategy(
-                strategy,
-            )));
+            .push(ComponentConfig::Commands(CommandsConfig {
+                command_intention_points: !self.no_command_points,
+                ..CommandsConfig::with_strategy(strategy)
+            }));
         *sample = sample.with_command_visibility(1.0, true);
         let eval = sample.with_command_visibility(0.0, false);
         let schedule = match self.command_schedule.as_str() {

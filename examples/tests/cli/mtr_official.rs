@@ -157,4 +157,36 @@ fn features_import_forward_reproduce_official_mtr() {
         s(&out),
     ]);
     compare(&read_safetensors(&out).unwrap(), &want, 4.0);
+
+    // The PTR path with every component off is MTR: the same outputs from the same state_dict.
+    let ptr_out = d.join("ptr_none.safetensors");
+    let common = [
+        "--config",
+        "official-small",
+        "--weights",
+        s(&w),
+        "--inputs",
+        s(&scene),
+    ];
+    let args = [
+        &["forward", "--model", "ptr", "--components", "none"][..],
+        &common,
+        &["--out", s(&ptr_out)],
+    ];
+    ptr(&args.concat());
+    compare(&read_safetensors(&ptr_out).unwrap(), &want, 4.0);
+    // With its components the official state_dict lacks their parameters: an error, not a model.
+    let all = [
+        &["forward", "--model", "ptr", "--components", "all"][..],
+        &common,
+        &["--out", s(&ptr_out)],
+    ];
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_ptr"))
+        .args(all.concat())
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success(),
+        "PTR with components from an MTR state_dict must fail"
+    );
 }

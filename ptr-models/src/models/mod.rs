@@ -1,3 +1,5 @@
-//! Motion models built on `crate::layers` (DESIGN.md section 6): `mtr` (the baseline).
+//! Motion models built on `crate::layers` (DESIGN.md section 6): `mtr` (the baseline) and `ptr`
+//! (MTR plus every planning component).
 
 pub mod mtr;
+pub mod ptr;
