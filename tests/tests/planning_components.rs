@@ -10,7 +10,9 @@
 //!   channels and MTR's losses are MTR's bit for bit; off before its start, the total is MTR's),
 //!   trains them, and enters the total with its scheduled weight;
 //! - a checkpoint of MTR + commands loads as that model and predicts identically;
-//! - bad component configs are errors naming the component and the field.
+//! - bad component configs are errors naming the component and the field;
+//! - the reachable-lanes component joins the encoder and every decoder layer, changes the output,
+//!   trains every new parameter, and fails naming the input on a batch without lanes.
 
 mod support;
 
@@ -697,4 +699,124 @@ fn command_visibility_follows_its_schedule_and_is_seeded() {
         other.iter().any(|o| *o != a),
         "the mask does not depend on the seed"
     );
+}
+
+/// A tiny MTR with the reachable-lanes component, and synthetic scenes featurised for it
+/// (commands all visible, so vehicles' lanes are filtered by their command; 16 lanes per agent).
+fn lanes_data() -> (MtrBatch, IntentionTable, MtrConfig) {
+    let cfg = with_components(vec![ComponentConfig::ReachableLanes(
+        ptr_models::planning::ReachableLanesConfig::default(),
+    )]);
+    let scenes = s::scenes(4, 41);
+    let mut sc = s::sample_config(32);
+    sc.commands = Some(CommandConfig::default());
+    sc.reachable = Some(ptr_models::features::reachable_lanes::ReachableLaneConfig {
+        num_lanes: 16,
+        ..Default::default()
+    });
+    let sc = sc.for_components(&cfg.components);
+    let table = s::intention(&scenes, &sc, 16);
+    (s::batch(&scenes, &sc), table, cfg)
+}
+
+/// The lane tokens enter the encoder and the lane branch every decoder layer's fusion (built
+/// wider by the decoder width); both change the output; one backward gives every new parameter
+/// a finite non-zero gradient, except two that are zero as their MTR counterparts are:
+/// `ca_qpos_proj` of the lane layers after the first (only layer 0 uses it) and the weight of
+/// layer 0's `query_content_mlps` (its input is MTR's zero initial query content; the bias
+/// still learns).
+#[test]
+fn reachable_lanes_join_the_encoder_and_every_decoder_layer() {
+    let (batch, table, cfg) = lanes_data();
+    let dev = Default::default();
+    let mask = batch
+        .reachable_lanes_mask
+        .as_ref()
+        .expect("lanes in the batch");
+    let valid_lanes = (0..mask.shape[0] * mask.shape[1])
+        .filter(|&i| {
+            let p = mask.shape[2];
+            mask.data[i * p..(i + 1) * p].iter().any(|&v| v > 0.0)
+        })
+        .count();
+    assert!(valid_lanes >= 8, "{valid_lanes} valid lanes in the batch");
+    let m: Mtr<A> = cfg.init(table, &dev, 5);
+    let (dd, dm) = (cfg.decoder.d_model, cfg.decoder.map_d_model);
+    let shapes: BTreeMap<String, Vec<usize>> = m.param_shapes().into_iter().collect();
+    for l in 0..cfg.decoder.num_decoder_layers {
+        let w = first_weight(
+            &m,
+            &format!("motion_decoder.query_feature_fusion_layers.{l}."),
+        );
+        assert!(
+            shapes[&w].contains(&(2 * dd + dm + dd)),
+            "{w}: {:?}, want the lane branch's {dd} columns after MTR's {}",
+            shapes[&w],
+            2 * dd + dm
+        );
+    }
+    // The branch changes the output; with its output projection zeroed, the lanes still do
+    // (through the encoder's local attention).
+    let input = MtrInput::<A>::from_batch(&batch, &dev);
+    let mut no_lanes = input.clone();
+    let (l, msk, c) = no_lanes.reachable.clone().unwrap();
+    no_lanes.reachable = Some((l, msk.and(&msk.not()), c));
+    let last = |m: &Mtr<A>, x: &MtrInput<A>| {
+        no_grad(|| m.forward(x).layers.last().unwrap().trajs.to_vec_f32())
+    };
+    let ev = m.clone().eval();
+    let mut cut = ev.clone();
+    assert_eq!(
+        zero_params(&mut cut, "extensions.reachable_lanes.out_proj"),
+        4
+    );
+    let (full, branchless) = (last(&ev, &input), last(&cut, &input));
+    let d = max_abs_diff(&full, &branchless);
+    assert!(d > 1e-4, "the lane branch changes the output by {d}");
+    let d = max_abs_diff(&branchless, &last(&cut, &no_lanes));
+    assert!(
+        d > 1e-4,
+        "the lane tokens change the encoder's output by {d}"
+    );
+    // Gradients.
+    let m = m.require_grad().train();
+    let targets = MtrTargets::from_batch(&batch, &dev);
+    let g = mtr_loss(&m.forward(&input), &targets, &m.config.loss)
+        .total
+        .backward();
+    let unused = |p: &str| {
+        p.ends_with(".query_content_mlps.0.weight")
+            || (1..cfg.decoder.num_decoder_layers)
+                .any(|l| p.contains(&format!(".decoder_layers.{l}.ca_qpos_proj.")))
+    };
+    let (mut checked, mut bad) = (0, Vec::new());
+    for (p, grad) in m.grads_host(&g) {
+        if !p.starts_with("extensions.reachable_lanes.") {
+            continue;
+        }
+        checked += 1;
+        let live = grad.as_ref().is_some_and(|v| v.iter().any(|&x| x != 0.0));
+        let finite = grad
+            .as_ref()
+            .is_none_or(|v| v.iter().all(|x| x.is_finite()));
+        if !finite || live == unused(&p) {
+            bad.push(format!("{p} (finite {finite}, non-zero {live})"));
+        }
+    }
+    eprintln!("reachable_lanes: {checked} parameters checked");
+    assert!(checked >= 60, "{checked} parameters");
+    assert!(bad.is_empty(), "gradients: {bad:#?}");
+}
+
+/// A batch featurised without reachable lanes fails on the model with the component, naming
+/// the missing input.
+#[test]
+#[should_panic(expected = "the batch has no reachable lanes")]
+fn the_lanes_component_without_lanes_in_the_batch_fails_naming_them() {
+    let (batch, table, _) = command_data();
+    let cfg = with_components(vec![ComponentConfig::ReachableLanes(
+        ptr_models::planning::ReachableLanesConfig::default(),
+    )]);
+    let m: Mtr<A> = cfg.init(table, &Default::default(), 5);
+    m.forward(&MtrInput::<A>::from_batch(&batch, &Default::default()));
 }
