@@ -12,4 +12,5 @@ pub mod inspect;
 pub mod synth;
 pub mod synth_stats;
 pub mod train_args;
+pub mod train_run;
 pub mod visualize;

@@ -13,6 +13,7 @@
 //!   evaluation, and the picture and probe of a trained model.
 
 pub mod checkpoint;
+pub mod command_plans;
 pub mod context;
 pub mod data;
 pub mod device;

@@ -1,0 +1,141 @@
+//! One training run of an MTR-family model (MTR, or MTR with planning components such as PTR) as
+//! the training examples run it: the feature configs its components read, the run's intention
+//! points, the model, the trainer (fresh or resumed), periodic evaluation, and the evaluations a
+//! trained model reports (prediction with every command Unknown, with commands given, planning).
+
+use std::error::Error;
+use std::path::Path;
+use std::time::Instant;
+
+use ptr_core::autodiff::AutodiffBackend;
+use ptr_core::nn::Module;
+use ptr_models::features::sample::SampleConfig;
+use ptr_models::metrics::planning::PlanningReport;
+use ptr_models::metrics::MotionMetricsReport;
+use ptr_models::models::mtr::{Mtr, MtrConfig};
+use ptr_models::planning::CommandVisibility;
+use ptr_models::scenario::Scenario;
+use ptr_models::train::intention::run_intention_table;
+use ptr_models::train::mtr_eval::MtrEvaluation;
+use ptr_models::train::trainer::LrGroups;
+use ptr_models::train::{evaluate_mtr, evaluate_planning, MtrSource, Recipe, Trainer};
+
+/// The feature configs of one model: what it trains on, what prediction evaluation gives it
+/// (every command Unknown), what "commands given" gives it (each center agent's own command), and
+/// the training visibility schedule of the commands (None: the model reads no commands).
+#[derive(Clone, Debug)]
+pub struct FeatureSets {
+    pub train: SampleConfig,
+    pub unknown: SampleConfig,
+    pub given: SampleConfig,
+    pub visibility: Option<CommandVisibility>,
+}
+
+impl FeatureSets {
+    /// The sets for `cfg`'s components on top of `base`; `schedule` applies when `cfg` has a
+    /// command component.
+    pub fn for_model(cfg: &MtrConfig, base: &SampleConfig, schedule: CommandVisibility) -> Self {
+        let base = base.for_components(&cfg.components);
+        if cfg.components.commands().is_none() {
+            return FeatureSets {
+                train: base.clone(),
+                unknown: base.clone(),
+                given: base,
+                visibility: None,
+            };
+        }
+        let given = base.with_command_visibility(1.0, true);
+        FeatureSets {
+            train: given.clone(),
+            unknown: base.with_command_visibility(0.0, false),
+            given,
+            visibility: Some(schedule),
+        }
+    }
+}
+
+/// A trained model and what its run reports.
+pub struct TrainedRun<B: AutodiffBackend> {
+    pub model: Mtr<B>,
+    pub skipped_train_scenes: u64,
+    pub summary: String,
+}
+
+/// Trains `cfg` on `train` (recipe, seed) under `out` (checkpoints, `train.jsonl`, the run's
+/// intention points), resuming from `resume` when given; evaluates on up to `recipe.eval_scenes`
+/// of `val` every `recipe.eval_every` epochs with every command Unknown.
+#[allow(clippy::too_many_arguments)]
+pub fn train_model<B: AutodiffBackend>(
+    cfg: &MtrConfig,
+    recipe: &Recipe,
+    seed: u64,
+    feats: &FeatureSets,
+    train: &[Scenario],
+    val: &[Scenario],
+    out: &Path,
+    resume: Option<&Path>,
+) -> Result<TrainedRun<B>, Box<dyn Error>> {
+    std::fs::create_dir_all(out)?;
+    let k = cfg.decoder.num_intention_points;
+    let ip = out.join("intention_points.json");
+    let table = run_intention_table(&ip, resume.is_some(), train, &feats.train, k, seed)?;
+    let device = Default::default();
+    let model: Mtr<B> = cfg.try_init(table, &device, seed)?;
+    let (name, params, r) = (&cfg.name, model.num_params(), &recipe.name);
+    eprintln!("`{name}`: {params} parameters, recipe `{r}`");
+    let tcfg = recipe.trainer_config(seed, Some(out.to_path_buf()), recipe.mtr_lr_groups(cfg));
+    if !tcfg.lr_multipliers.is_empty() {
+        let g = LrGroups::<B>::snapshot(&tcfg.lr_multipliers, &model);
+        eprintln!("lr groups: {:?}", g.paths());
+    }
+    let mut source = MtrSource::new(
+        train.to_vec(),
+        feats.train.clone(),
+        recipe.loader_config(seed),
+    );
+    source.visibility = feats.visibility.clone();
+    let mut trainer = match resume {
+        Some(dir) => Trainer::resume(model, tcfg, dir, &device)?,
+        None => Trainer::new(model, tcfg)?,
+    };
+    let (t0, scenes0) = (Instant::now(), trainer.state.scenes_seen);
+    let eval_set: Vec<_> = val.iter().take(recipe.eval_scenes).cloned().collect();
+    trainer.fit(&source, &mut |m, _| {
+        Ok(evaluate_mtr(m, &eval_set, &feats.unknown, 8)?.logged_metrics())
+    })?;
+    let scenes = trainer.state.scenes_seen - scenes0;
+    let summary = trainer.summary(scenes, t0.elapsed().as_secs_f64());
+    Ok(TrainedRun {
+        skipped_train_scenes: trainer.state.skipped_scenes,
+        model: trainer.model,
+        summary,
+    })
+}
+
+/// What a trained model reports on held-out scenes.
+pub struct ModelReport {
+    /// Every command Unknown (the prediction benchmark); its scored / skipped scenes.
+    pub prediction: MtrEvaluation,
+    /// Each predicted agent's own command given.
+    pub prediction_commands_given: MotionMetricsReport,
+    pub planning: PlanningReport,
+    /// Planning views that could not be scored.
+    pub planning_skipped: usize,
+}
+
+/// Evaluates `model` on `val` (prediction, prediction with commands given, planning).
+pub fn evaluate_model<B: AutodiffBackend>(
+    model: &Mtr<B>,
+    val: &[Scenario],
+    feats: &FeatureSets,
+) -> Result<ModelReport, Box<dyn Error>> {
+    let prediction = evaluate_mtr(model, val, &feats.unknown, 8)?;
+    let given = evaluate_mtr(model, val, &feats.given, 8)?.report;
+    let planning = evaluate_planning(model, val, &feats.given, 8)?;
+    Ok(ModelReport {
+        prediction,
+        prediction_commands_given: given,
+        planning: planning.report,
+        planning_skipped: planning.skipped.len(),
+    })
+}
