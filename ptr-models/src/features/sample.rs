@@ -183,10 +183,12 @@ mod tests {
     }
 
     fn lanes_component(filter_by_command: bool) -> ComponentsConfig {
-        ComponentsConfig(vec![ComponentConfig::ReachableLanes(ReachableLanesConfig {
-            filter_by_command,
-            ..ReachableLanesConfig::default()
-        })])
+        ComponentsConfig(vec![ComponentConfig::ReachableLanes(
+            ReachableLanesConfig {
+                filter_by_command,
+                ..ReachableLanesConfig::default()
+            },
+        )])
     }
 
     /// Center agent 0's reachable-lane polylines in the sample (valid rows only) and its command.
@@ -215,7 +217,9 @@ mod tests {
             &ReachableLaneConfig::default(),
             &CommandConfig::default(),
         );
-        (0..r.len()).map(|i| r.polylines.slice(&[i]).to_vec()).collect()
+        (0..r.len())
+            .map(|i| r.polylines.slice(&[i]).to_vec())
+            .collect()
     }
 
     #[test]
@@ -238,15 +242,32 @@ mod tests {
         // Visible: only the left-turn route's lanes.
         let (got, cmd) = sdc_lanes(&s, &cfg);
         assert_eq!(cmd, Command::LeftTurn);
-        assert_eq!(got, left, "visible LeftTurn: the filtered lanes");
+        let n = |v: &[Vec<f32>]| v.len();
+        assert!(
+            got == left,
+            "visible LeftTurn: {} lanes, want the {} left-turn lanes",
+            n(&got),
+            n(&left)
+        );
         // Hidden by the teacher-student draw (the SDC too): the filter sees Unknown, keeps all.
         let hidden = cfg.with_command_visibility(0.0, false);
         let (got, cmd) = sdc_lanes(&s, &hidden);
         assert_eq!(cmd, Command::Unknown);
-        assert_eq!(got, all, "hidden command: every reachable lane");
+        assert!(
+            got == all,
+            "hidden command: {} lanes, want all {}",
+            n(&got),
+            n(&all)
+        );
         // The component without the filter: all lanes even with the command visible.
         let (got, cmd) = sdc_lanes(&s, &base.for_components(&lanes_component(false)));
-        assert_eq!((got, cmd), (all, Command::LeftTurn));
+        assert_eq!(cmd, Command::LeftTurn);
+        assert!(
+            got == all,
+            "no filter: {} lanes, want all {}",
+            n(&got),
+            n(&all)
+        );
     }
 
     /// Lane tokens sit at the lanes' elevation relative to the agent, like the map polyline

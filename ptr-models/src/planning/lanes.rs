@@ -19,9 +19,10 @@
 //!   through the shared `query_embed_mlp` (both absent when `d` is the decoder width); one
 //!   [`DecoderLayer`] at width `d` (self-attention among the K queries, conditional
 //!   cross-attention over all of the agent's lanes with a padding mask, FFN; the query and key
-//!   positions enter the content terms on layer 0 only, as in MTR, so `ca_qpos_proj` of layers
-//!   > 0 is unused there too); `out_proj[l]` (`d -> D_dec`). The branch width is the decoder
-//!   width. `d` defaults to the map-branch width.
+//!   positions enter the content terms on layer 0 only, as in MTR, so the later layers'
+//!   `ca_qpos_proj` is unused here too); `out_proj[l]` (`d -> D_dec`). The branch width is the
+//!   decoder width. `d` defaults to the map-branch width. The lane tokens' `in_proj` and sine
+//!   embedding are recomputed per layer (the branch seam is per layer; cheap next to the layer).
 //! - The command filter is a property of the data: with `filter_by_command`, the sample builder
 //!   keeps only the lanes of routes matching each agent's *visible* command (after the
 //!   teacher-student masking; `SampleConfig::for_components`). Unknown keeps every lane.
@@ -241,8 +242,7 @@ impl<B: Backend> Module<B> for ReachableLanesComponent<B> {
     }
     fn visit_mut<V: ParamVisitorMut<B>>(&mut self, prefix: &str, v: &mut V) {
         let p = |n: &str| join_path(prefix, n);
-        self.polyline_encoder
-            .visit_mut(&p("polyline_encoder"), v);
+        self.polyline_encoder.visit_mut(&p("polyline_encoder"), v);
         self.in_proj.visit_mut(&p("in_proj"), v);
         self.decoder_layers.visit_mut(&p("decoder_layers"), v);
         self.query_content_mlps
@@ -388,7 +388,10 @@ mod tests {
         d.validate(&widths()).unwrap();
         // Defaults resolve to the host model's map PointNet and map-branch widths.
         let r = d.resolve(&widths());
-        assert_eq!((r.pointnet, r.d_model, r.num_heads), (widths().map_polyline, 16, 2));
+        assert_eq!(
+            (r.pointnet, r.d_model, r.num_heads),
+            (widths().map_polyline, 16, 2)
+        );
         let list = ComponentsConfig(vec![ComponentConfig::ReachableLanes(d.clone())]);
         let json = serde_json::to_string(&list).unwrap();
         assert_eq!(json, r#"[{"reachable_lanes":{"filter_by_command":true}}]"#);
@@ -404,7 +407,10 @@ mod tests {
             c
         };
         assert_eq!(field(with(|c| c.hidden = Some(0))), "hidden");
-        assert_eq!(field(with(|c| c.num_pre_layers = Some(0))), "num_pre_layers");
+        assert_eq!(
+            field(with(|c| c.num_pre_layers = Some(0))),
+            "num_pre_layers"
+        );
         assert_eq!(field(with(|c| c.num_layers = Some(1))), "num_layers");
         assert_eq!(field(with(|c| c.d_model = Some(6))), "d_model");
         assert_eq!(field(with(|c| c.num_heads = Some(3))), "num_heads");
@@ -426,7 +432,9 @@ mod tests {
         let m: Vec<bool> = (0..b * nl * p)
             .map(|i| valid(i / (nl * p), (i / p) % nl, i % p))
             .collect();
-        let c: Vec<f32> = (0..b * nl * 3).map(|_| rng.random_range(-20.0..20.0)).collect();
+        let c: Vec<f32> = (0..b * nl * 3)
+            .map(|_| rng.random_range(-20.0..20.0))
+            .collect();
         (
             Tensor::from_vec(x, [b, nl, p, LANE_FEATURE_DIM], &dev),
             BoolTensor::from_vec(m, [b, nl, p], &dev),
@@ -472,7 +480,9 @@ mod tests {
         let dev = Default::default();
         let mut rng = StdRng::seed_from_u64(2);
         let mut t = |d: usize| {
-            let v: Vec<f32> = (0..2 * 4 * d).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let v: Vec<f32> = (0..2 * 4 * d)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
             Tensor::<B, 3>::from_vec(v, [2, 4, d], &dev)
         };
         let (content, pos, dynamic) = (t(32), t(32), t(2));
@@ -503,7 +513,10 @@ mod tests {
             "query_embed_mlp",
             "out_proj.1",
         ] {
-            assert!(paths.iter().any(|p| p.starts_with(want)), "{want}: {paths:?}");
+            assert!(
+                paths.iter().any(|p| p.starts_with(want)),
+                "{want}: {paths:?}"
+            );
         }
         // Row 1's lane 2 has no valid point; row 0's lane 1 has two.
         let valid = |b: usize, l: usize, p: usize| !(b == 1 && l == 2) && (l != 1 || p < 2);
@@ -512,11 +525,12 @@ mod tests {
         assert_eq!(sets.len(), 1);
         let s = &sets[0];
         assert_eq!(s.feature.dims(), [2, 3, 16]);
-        assert_eq!(s.pos.to_vec_f32(), ctr.to_vec_f32(), "positions: the centers");
         assert_eq!(
-            s.valid.to_vec(),
-            vec![true, true, true, true, true, false]
+            s.pos.to_vec_f32(),
+            ctr.to_vec_f32(),
+            "positions: the centers"
         );
+        assert_eq!(s.valid.to_vec(), vec![true, true, true, true, true, false]);
         let f = s.feature.to_vec_f32();
         assert!(f[5 * 16..].iter().all(|&v| v == 0.0), "invalid lane token");
         // The branch reads row r's valid lanes only: changing row 0's lane 0 changes row 0's
@@ -533,13 +547,23 @@ mod tests {
             let base = branch(&c, &sets, layer);
             assert!(base.iter().all(|v| v.is_finite()));
             let (row0, row1) = base.split_at(4 * 32);
-            let moved = branch(&c, &feat(&|v| v[0..16].iter_mut().for_each(|x| *x += 1.0)), layer);
+            let moved = branch(
+                &c,
+                &feat(&|v| v[0..16].iter_mut().for_each(|x| *x += 1.0)),
+                layer,
+            );
             assert!(
-                row0.iter().zip(&moved[..4 * 32]).any(|(a, b)| (a - b).abs() > 1e-4),
+                row0.iter()
+                    .zip(&moved[..4 * 32])
+                    .any(|(a, b)| (a - b).abs() > 1e-4),
                 "layer {layer}: row 0 ignores its lane 0"
             );
             assert_eq!(&moved[4 * 32..], row1, "layer {layer}: row 1 sees row 0");
-            let dead = branch(&c, &feat(&|v| v[5 * 16..].iter_mut().for_each(|x| *x = 9.0)), layer);
+            let dead = branch(
+                &c,
+                &feat(&|v| v[5 * 16..].iter_mut().for_each(|x| *x = 9.0)),
+                layer,
+            );
             assert_eq!(dead, base, "layer {layer}: an invalid lane is read");
         }
     }
@@ -551,7 +575,9 @@ mod tests {
         let s = &token_sets(&c, Some((&x, &m, &ctr)))[0];
         assert_eq!(s.feature.dims(), [2, 1, 16]);
         assert_eq!(s.valid.to_vec(), vec![false, false]);
-        assert!(branch(&c, std::slice::from_ref(s), 0).iter().all(|v| v.is_finite()));
+        assert!(branch(&c, std::slice::from_ref(s), 0)
+            .iter()
+            .all(|v| v.is_finite()));
     }
 
     #[test]
