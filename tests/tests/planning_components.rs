@@ -9,6 +9,7 @@
 //! - the dynamics loss adds two head channels after MTR's 7 (with MTR's weights copied in, the 7
 //!   channels and MTR's losses are MTR's bit for bit; off before its start, the total is MTR's),
 //!   trains them, and enters the total with its scheduled weight;
+//! - the adapter's current headings (for the collision loss) are the agents' own;
 //! - a checkpoint of MTR + commands loads as that model and predicts identically;
 //! - bad component configs are errors naming the component and the field;
 //! - the reachable-lanes component joins the encoder and every decoder layer, changes the output,
@@ -523,6 +524,45 @@ fn dynamics_adds_two_head_channels_and_keeps_mtr_exact() {
             );
         }
     }
+}
+
+/// The MTR adapter's current headings (the collision loss projects the other boxes with them):
+/// each center agent's own heading in its frame is 0, and every agent moving faster than 3 m/s
+/// heads along its velocity within 0.35 rad (synthetic tracks follow their lanes; a wrong pair
+/// of channels fails both).
+#[test]
+fn the_adapters_headings_are_the_agents_own() {
+    use ptr_models::models::mtr::hooks::agent_headings;
+    let (batch, _, _) = command_data();
+    let input = MtrInput::<A>::from_batch(&batch, &Default::default());
+    let [b, no, t, c] = input.obj_trajs.dims();
+    let h = agent_headings(&input).to_vec_f64();
+    for (i, &a) in input.track_index_to_predict.iter().enumerate() {
+        assert!(
+            h[i * no + a].abs() < 1e-6,
+            "center {i}: heading {}",
+            h[i * no + a]
+        );
+    }
+    let vel = input
+        .obj_trajs
+        .narrow(2, t - 1, 1)
+        .narrow(3, c - 4, 2)
+        .to_vec_f64();
+    let mut moving = 0;
+    for j in 0..b * no {
+        let (vx, vy) = (vel[2 * j], vel[2 * j + 1]);
+        if vx.hypot(vy) > 3.0 {
+            moving += 1;
+            let d = (vy.atan2(vx) - h[j]).cos();
+            assert!(
+                d > 0.35f64.cos(),
+                "agent {j}: heading {} vs velocity ({vx}, {vy})",
+                h[j]
+            );
+        }
+    }
+    assert!(moving >= 10, "only {moving} moving agents");
 }
 
 /// MTR + commands saved as a checkpoint loads as MTR + commands (config and intention points

@@ -219,7 +219,7 @@ mod tests {
     #[test]
     fn matches_a_hand_computed_case_and_ignores_invalid_steps() {
         let h = std::f64::consts::FRAC_PI_2;
-        let ys = t4(vec![0.0, 10.0, h, 10.0].repeat(2), [1, 2, 2, 2]);
+        let ys = t4([0.0, 10.0, h, 10.0].repeat(2), [1, 2, 2, 2]);
         let pos = t4(vec![1.0, 0.5, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0], [1, 2, 2, 2]);
         let all = dynamics_loss(&pos, &ys, &mask(vec![true, true], [1, 2]), 0.1, false);
         assert!((all.scalar_f64() - 1.25 / 4.0).abs() < 1e-12, "{:?}", all);

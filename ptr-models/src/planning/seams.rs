@@ -101,6 +101,9 @@ pub struct LossView<'a, B: Backend> {
     pub agents_future: &'a Tensor<B, 4>,
     pub agents_future_valid: &'a BoolTensor<B, 3>,
     pub agents_size: Tensor<B, 3>,
+    /// `[b, no]` every agent's heading at the current step (radians, center agent's frame; 0
+    /// where the model's features have none).
+    pub agents_heading: Tensor<B, 2>,
     /// Seconds between future steps (WOMD: 0.1).
     pub dt: f64,
     pub center: CenterAgents<'a>,

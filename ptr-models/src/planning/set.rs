@@ -342,6 +342,7 @@ impl<B: Backend> PlanningComponent<B> for Components<B> {
                 agents_future: view.agents_future,
                 agents_future_valid: view.agents_future_valid,
                 agents_size: view.agents_size.clone(),
+                agents_heading: view.agents_heading.clone(),
                 dt: view.dt,
                 center: view.center,
             };

@@ -75,9 +75,20 @@ pub fn agent_sizes<B: Backend>(input: &MtrInput<B>) -> Tensor<B, 3> {
         .reshape([b, no, 3])
 }
 
+/// Every agent's heading at the current (last history) step, `[b, no]`: `atan2(sin, cos)` of the
+/// heading channels of `obj_trajs` (the 6th and 5th from the end, `features::mtr_sample`; both 0,
+/// hence heading 0, where the agent is not valid at that step).
+pub fn agent_headings<B: Backend>(input: &MtrInput<B>) -> Tensor<B, 2> {
+    let [b, no, t, c] = input.obj_trajs.dims();
+    let sc = input.obj_trajs.narrow(2, t - 1, 1).narrow(3, c - 6, 2);
+    sc.narrow(3, 0, 1)
+        .atan2(&sc.narrow(3, 1, 1))
+        .reshape([b, no])
+}
+
 /// The loss view of an MTR forward: positions and extra head channels of every layer, the center
 /// agents' and every agent's ground-truth futures in the center agent's frame (MTR's features
-/// already are), sizes, dt 0.1 s.
+/// already are), sizes and headings, dt 0.1 s.
 pub fn loss_view<'a, B: Backend>(
     input: &'a MtrInput<B>,
     targets: &'a MtrTargets<B>,
@@ -102,6 +113,7 @@ pub fn loss_view<'a, B: Backend>(
         agents_future: &targets.obj_future,
         agents_future_valid: &targets.obj_future_mask,
         agents_size: sizes,
+        agents_heading: agent_headings(input),
         dt: 0.1,
         center: center_agents(input),
     }
