@@ -21,7 +21,11 @@
 //! Gradients: by default through both sides, the paper's "consistency" between the two
 //! predictions (the positions are pulled towards a kinematically feasible path and the yaw and
 //! speed towards the positions). `detach_positions: true` treats the positions as a fixed target,
-//! so the term trains only the yaw and speed channels.
+//! so the term trains only the yaw and speed channels. Before its scheduled start the term is not
+//! computed, so the yaw and speed channels get no gradient and start untrained when it switches
+//! on: their path is then far from the positions, and with gradients through both the positions
+//! feel that pull at once; a `ramp` on the weight eases it while the channels catch up (the
+//! training recipe's choice, as the start).
 //!
 //! The raw head outputs are used as they are: the yaw is any real number, read through cos and
 //! sin (periodic, no wrapping needed); the speed may take either sign, and (v, theta) and
