@@ -9,3 +9,4 @@ mod mtr_official;
 mod support;
 mod synth_stats;
 mod train_mtr;
+mod train_ptr;

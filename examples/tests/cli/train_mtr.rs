@@ -16,19 +16,23 @@ use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
 use ptr_models::train::mtr::headline_metrics;
 
-/// `target/<profile>/examples/train_mtr`, building it when absent.
 fn train_mtr_exe() -> PathBuf {
+    example_exe("train_mtr")
+}
+
+/// `target/<profile>/examples/<name>`, building it when absent.
+pub fn example_exe(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     // target/<profile>/deps/cli-<hash>
     let profile_dir = exe.parent().and_then(Path::parent).unwrap();
     let path = profile_dir
         .join("examples")
-        .join(format!("train_mtr{}", std::env::consts::EXE_SUFFIX));
+        .join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
     if !path.exists() {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let target_dir = profile_dir.parent().unwrap();
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "-p", "ptr-examples", "--example", "train_mtr"])
+        cmd.args(["build", "-p", "ptr-examples", "--example", name])
             .arg("--target-dir")
             .arg(target_dir)
             .current_dir(env!("CARGO_MANIFEST_DIR"));
@@ -36,7 +40,7 @@ fn train_mtr_exe() -> PathBuf {
             cmd.arg("--release");
         }
         let st = cmd.status().unwrap();
-        assert!(st.success(), "building the train_mtr example failed");
+        assert!(st.success(), "building the {name} example failed");
     }
     assert!(path.exists(), "no example binary at {}", path.display());
     path
