@@ -1,6 +1,6 @@
 //! Performance benchmark (DESIGN.md section 11): prints ONE JSON object of timings.
 //!
-//! `cargo run --release -p ptr-examples --example bench [-- --only matmul|encoder]`
+//! `cargo run --release -p ptr-examples --example bench [-- --only matmul|encoder|planning]`
 //!
 //! Sections are listed in `SECTIONS`; each adds its keys to the shared JSON map, so other parts of
 //! the project (data decode, features) add a section by appending a `(name, fn)` entry.
@@ -36,6 +36,7 @@ const SECTIONS: &[Section] = &[
     ("encoder", bench_encoder),
     ("data", bench_data),
     ("features", bench_features),
+    ("planning", bench_planning),
 ];
 
 /// Inserts `(key, value)` pairs measured by a library bench function.
@@ -54,6 +55,15 @@ fn bench_data(out: &mut Map<String, Value>) {
 /// MTR featurisation of the shared real scenario (`ptr_examples::bench_features`).
 fn bench_features(out: &mut Map<String, Value>) {
     insert_all(out, ptr_examples::bench_features::bench_mtr_features());
+}
+
+/// Tiny-MTR training throughput with and without reachable lanes
+/// (`ptr_examples::bench_planning`).
+fn bench_planning(out: &mut Map<String, Value>) {
+    insert_all(
+        out,
+        ptr_examples::bench_planning::bench_planning_train::<Bwd>(),
+    );
 }
 
 const WARMUP: usize = 2;

@@ -2,4 +2,5 @@
 
 pub mod bench_data;
 pub mod bench_features;
+pub mod bench_planning;
 pub mod cli;
