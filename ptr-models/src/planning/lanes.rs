@@ -559,12 +559,14 @@ mod tests {
                 "layer {layer}: row 0 ignores its lane 0"
             );
             assert_eq!(&moved[4 * 32..], row1, "layer {layer}: row 1 sees row 0");
-            let dead = branch(
-                &c,
-                &feat(&|v| v[5 * 16..].iter_mut().for_each(|x| *x = 9.0)),
-                layer,
-            );
-            assert_eq!(dead, base, "layer {layer}: an invalid lane is read");
+            // The invalid lane's features and position (its key position term is not masked by
+            // `in_proj`; only the padding mask keeps it out).
+            let mut dead = feat(&|v| v[5 * 16..].iter_mut().for_each(|x| *x = 9.0));
+            let mut pos = ctr.to_vec_f32();
+            pos[5 * 3..].iter_mut().for_each(|x| *x += 50.0);
+            dead[0].pos = Tensor::from_vec(pos, [2, 3, 3], &Default::default());
+            let dead = branch(&c, &dead, layer);
+            assert!(dead == base, "layer {layer}: an invalid lane is read");
         }
     }
 
