@@ -15,16 +15,13 @@ use std::error::Error;
 use std::time::Instant;
 
 use clap::Parser;
-use ptr_core::nn::Module;
 use ptr_examples::cli::train_args::TrainArgs;
+use ptr_examples::cli::train_run::{train_model, FeatureSets};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::table::{behaviour_table, comparison_table};
-use ptr_models::models::mtr::Mtr;
-use ptr_models::train::intention::run_intention_table;
 use ptr_models::train::mtr::{behaviour_reports, headline_metrics};
 use ptr_models::train::mtr_diagnostics::{draw_prediction, stationary_probe};
-use ptr_models::train::trainer::LrGroups;
-use ptr_models::train::{evaluate_mtr, plot_log, MtrSource, Trainer};
+use ptr_models::train::{evaluate_mtr, plot_log};
 use serde_json::json;
 
 /// The training backend, chosen by cargo feature: the CPU backend by default, wgpu with
@@ -49,36 +46,15 @@ fn main() -> Result<(), Box<dyn Error>> {
     let run = a.run_data(&recipe)?;
     run.notes.iter().for_each(|n| eprintln!("{n}"));
     let (train, val) = (run.train, run.val);
-    let mut sample = recipe.sample_config();
     // --commands: every command unknown in prediction evaluation (what the paper reports).
-    let (visibility, eval_sample) = a.apply_commands(&mut cfg, &mut sample)?;
-    let ip_path = a.out.join("intention_points.json");
-    let k = cfg.decoder.num_intention_points;
-    let table = run_intention_table(&ip_path, a.resume.is_some(), &train, &sample, k, seed)?;
-    let device = Default::default();
-    let model: Mtr<B> = cfg.init(table, &device, seed);
-    let (cfg_name, params, r) = (&cfg.name, model.num_params(), &recipe.name);
-    eprintln!("MTR `{cfg_name}`: {params} parameters, recipe `{r}`");
-    let tcfg = recipe.trainer_config(seed, Some(a.out.clone()), recipe.mtr_lr_groups(&cfg));
-    if !tcfg.lr_multipliers.is_empty() {
-        let g = LrGroups::<B>::snapshot(&tcfg.lr_multipliers, &model);
-        eprintln!("lr groups: {:?}", g.paths());
-    }
-    let mut source = MtrSource::new(train, sample.clone(), recipe.loader_config(seed));
-    source.visibility = visibility.clone();
-    let mut trainer = match &a.resume {
-        Some(dir) => Trainer::resume(model, tcfg, dir, &device)?,
-        None => Trainer::new(model, tcfg)?,
-    };
-    let (t0, scenes0) = (Instant::now(), trainer.state.scenes_seen);
-    let eval_set: Vec<_> = val.iter().take(recipe.eval_scenes).cloned().collect();
-    trainer.fit(&source, &mut |m, _| {
-        Ok(evaluate_mtr(m, &eval_set, &eval_sample, 8)?.logged_metrics())
-    })?;
-    let scenes = trainer.state.scenes_seen - scenes0;
-    eprintln!("{}", trainer.summary(scenes, t0.elapsed().as_secs_f64()));
+    let schedule = a.apply_commands(&mut cfg)?;
+    let feats = FeatureSets::for_model(&cfg, &recipe.sample_config(), schedule);
+    let (resume, out) = (a.resume.as_deref(), &a.out);
+    let r = train_model::<B>(&cfg, &recipe, seed, &feats, &train, &val, out, resume)?;
+    eprintln!("{}", r.summary);
+    let (model, eval_sample) = (&r.model, &feats.unknown);
     let t1 = Instant::now();
-    let ev = evaluate_mtr(&trainer.model, &val, &eval_sample, 8)?;
+    let ev = evaluate_mtr(model, &val, eval_sample, 8)?;
     let (s, n) = (t1.elapsed().as_secs_f64(), val.len());
     let rate = n as f64 / s.max(1e-9);
     eprintln!("inference + metrics on {n} held-out scenes: {s:.1} s ({rate:.2} scenes/s)");
@@ -87,7 +63,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     }
     // Constant velocity is scored on exactly the scenes the model was scored on.
     let (report, cv) = (&ev.report, ev.baseline(&val, Baseline::ConstantVelocity)?);
-    let given_ev = visibility.map(|_| evaluate_mtr(&trainer.model, &val, &sample, 8));
+    let given_ev = feats
+        .visibility
+        .as_ref()
+        .map(|_| evaluate_mtr(model, &val, &feats.given, 8));
     let given = given_ev.transpose()?.map(|e| e.report);
     let name = if given.is_some() { "MTR+cmd" } else { "MTR" };
     print!("{}", comparison_table(report, &cv, [name, "const-vel"]));
@@ -96,14 +75,14 @@ fn main() -> Result<(), Box<dyn Error>> {
         print!("{}", comparison_table(g, &cv, [name, "const-vel"]));
     }
     if a.breakdown {
-        let groups = behaviour_reports(&trainer.model, &val, &eval_sample)?;
+        let groups = behaviour_reports(model, &val, eval_sample)?;
         print!("{}", behaviour_table(&groups, ["mtr", "cv"]));
         if given.is_some() {
-            let groups = behaviour_reports(&trainer.model, &val, &sample)?;
+            let groups = behaviour_reports(model, &val, &feats.given)?;
             println!("commands given:");
             print!("{}", behaviour_table(&groups, ["mtr", "cv"]));
         }
-        if let Some(line) = stationary_probe(&trainer.model, &val, &eval_sample) {
+        if let Some(line) = stationary_probe(model, &val, eval_sample) {
             println!("{line}");
         }
     }
@@ -112,7 +91,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         .clone()
         .unwrap_or_else(|| a.out.join("prediction.png"));
     if let Some(scene) = val.first() {
-        match draw_prediction(&trainer.model, scene, &eval_sample, &png) {
+        match draw_prediction(model, scene, eval_sample, &png) {
             Ok(()) => eprintln!("prediction picture: {}", png.display()),
             Err(e) => eprintln!("no picture: {e}"),
         }
@@ -140,7 +119,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             "model": report.average,
             "constant_velocity": cv.average,
             "headline": {"model": h(report), "constant_velocity": h(&cv)},
-            "skipped_scenes": {"train": trainer.state.skipped_scenes, "eval": ev.skipped.len()},
+            "skipped_scenes": {"train": r.skipped_train_scenes, "eval": ev.skipped.len()},
         });
         if let Some(g) = &given {
             line["model_commands_given"] = json!(g.average);

@@ -9,7 +9,8 @@
 //! `map`, `soft_map`) and `planning` (`collision_rate`, `miss_rate`, `pe_1s`, `pe_3s`, `pe_5s`,
 //! `ade`, `fde`). Pictures: `<out>/ptr/plan_{left,straight,right}.png`, the ego's plan under each
 //! command over its reachable lanes filtered by it (the paper's figure 1). The flags are
-//! `train_mtr`'s (`ptr_examples::cli::train_args`); `--commands S` picks PTR's command strategy;
+//! `train_mtr`'s (`ptr_examples::cli::train_args`); `--commands S` (with `--command-schedule`,
+//! `--no-command-points`, `--command-embed-std`) replaces PTR's command component;
 //! each model trains under `<out>/mtr` and `<out>/ptr` (`--resume DIR` resumes both from there).
 
 use std::error::Error;
@@ -20,7 +21,6 @@ use ptr_examples::cli::train_run::{evaluate_model, train_model, FeatureSets};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::table::behaviour_table;
 use ptr_models::models::ptr::ptr_config;
-use ptr_models::planning::{CommandStrategy, CommandVisibility, ComponentConfig};
 use ptr_models::train::command_plans::draw_command_plans;
 use ptr_models::train::mtr::behaviour_reports;
 use ptr_models::train::planning_eval::{constant_velocity_planning, planning_headline};
@@ -44,21 +44,15 @@ fn main() -> Result<(), Box<dyn Error>> {
     let (recipe, seed) = (a.recipe()?, a.seed);
     let mtr = a.model_config(&recipe)?;
     let mut ptr = ptr_config(mtr.clone());
-    if let Some(s) = &a.commands {
-        let s = CommandStrategy::from_name(s).ok_or(format!("--commands {s}: unknown"))?;
-        for c in &mut ptr.components.0 {
-            if let ComponentConfig::Commands(x) = c {
-                x.strategy = s;
-            }
-        }
-    }
+    // --commands S (and its flags) replaces PTR's command component; the schedule is PTR's.
+    let schedule = a.apply_commands(&mut ptr)?;
     let run = a.run_data(&recipe)?;
     run.notes.iter().for_each(|n| eprintln!("{n}"));
     let (train, val) = (&run.train, &run.val);
     let base = recipe.sample_config();
     let mut rows = Vec::new();
     for (name, cfg) in [("mtr", &mtr), ("ptr", &ptr)] {
-        let feats = FeatureSets::for_model(cfg, &base, CommandVisibility::paper());
+        let feats = FeatureSets::for_model(cfg, &base, schedule.clone());
         let out = a.out.join(name);
         let resume = a.resume.as_ref().map(|d| d.join(name));
         let r = train_model::<B>(

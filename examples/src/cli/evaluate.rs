@@ -9,7 +9,9 @@
 //! ptr evaluate --scenarios 'shards/*.tfrecord*' --checkpoint runs/imported --official-typo
 //! ```
 //! `--checkpoint` evaluates an MTR checkpoint directory (trained, or from `ptr import-mtr`) on the
-//! CPU; `--official-typo` gives it the official pipeline's inputs (for official checkpoints).
+//! CPU; `--official-typo` gives it the official pipeline's inputs (for official checkpoints). A
+//! checkpoint with planning components (PTR) gets the inputs they read, with every command Unknown
+//! for prediction; `--planning` adds the open-loop planning metrics (the SDC with its command).
 //! With `--planning` the output is `{"motion": {...}, "planning": {...}}` (open-loop planning
 //! metrics of the GameFormer protocol, the baseline's nominal mode as plan and predictions).
 
@@ -24,6 +26,7 @@ use ptr_models::metrics::submission::{read_submissions, write_submission};
 use ptr_models::metrics::MotionMetricsConfig;
 use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
 use ptr_models::scenario::DatasetReader;
+use ptr_models::train::evaluate_planning;
 use ptr_models::train::mtr::evaluate_mtr;
 
 #[derive(clap::Args, Debug)]
@@ -47,8 +50,8 @@ pub struct Args {
     /// With --baseline: also write the baseline's submission to this file.
     #[arg(long, requires = "baseline")]
     pub write_submission: Option<PathBuf>,
-    /// With --baseline: also the open-loop planning metrics.
-    #[arg(long, requires = "baseline")]
+    /// Also the open-loop planning metrics (with --baseline or --checkpoint).
+    #[arg(long)]
     pub planning: bool,
     /// Evaluate only the scenarios the submission covers (otherwise uncovered ones are an error).
     #[arg(long)]
@@ -66,12 +69,18 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     let json = if let Some(ckpt) = &args.checkpoint {
         let model = load_mtr_checkpoint::<ptr_backend_cpu::CpuBackend<f32>>(ckpt, None)?;
         let scenarios = reader.collect::<Result<Vec<_>, _>>()?;
-        let sample = SampleConfig {
+        let base = SampleConfig {
             mtr: MtrFeatureConfig {
                 compat_official_typo: args.official_typo,
                 ..MtrFeatureConfig::default()
             },
             ..SampleConfig::default()
+        }
+        .for_components(&model.config.components);
+        // Prediction: every command Unknown (a model without a command component reads none).
+        let sample = match model.config.components.commands() {
+            Some(_) => base.with_command_visibility(0.0, false),
+            None => base.clone(),
         };
         let ev = evaluate_mtr(&model, &scenarios, &sample, 8)?;
         eprintln!(
@@ -84,7 +93,16 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
         for s in &ev.skipped {
             eprintln!("skipped (could not be featurised) {s}");
         }
-        serde_json::to_string_pretty(&ev.report)?
+        if args.planning {
+            let p = evaluate_planning(&model, &scenarios, &base, 8)?;
+            if !p.skipped.is_empty() {
+                eprintln!("planning: skipped {} view(s)", p.skipped.len());
+            }
+            let v = serde_json::json!({"motion": ev.report, "planning": p.report});
+            serde_json::to_string_pretty(&v)?
+        } else {
+            serde_json::to_string_pretty(&ev.report)?
+        }
     } else if let Some(name) = &args.baseline {
         let baseline = Baseline::parse(name).ok_or_else(|| format!("unknown baseline {name}"))?;
         let eval = evaluate_baseline(
@@ -256,6 +274,19 @@ mod tests {
         // The untrained oracle model predicts ~0 m trajectories: a miss on every moving agent.
         let mr = m["average"]["miss_rate"].as_f64().unwrap();
         assert!(mr.is_finite() && mr > 0.5, "{m}");
+        // With --planning: the same motion metrics and the protocol's 7 instances (t = 10..40).
+        let out2 = dir.join("metrics_planning.json");
+        let mut b = args(scen.to_str().unwrap());
+        b.checkpoint = Some(dir.clone());
+        b.official_typo = true;
+        b.planning = true;
+        b.output = Some(out2.clone());
+        run(b).unwrap();
+        let p = read_json(&out2);
+        assert_eq!(p["motion"], m);
+        assert_eq!(p["planning"]["instances"], 7, "{p}");
+        let pe = p["planning"]["planning_error_5s"].as_f64().unwrap();
+        assert!(pe.is_finite() && pe > 0.0, "{p}");
     }
 
     #[test]

@@ -5,7 +5,6 @@
 use std::error::Error;
 use std::path::PathBuf;
 
-use ptr_models::features::sample::SampleConfig;
 use ptr_models::models::mtr::MtrConfig;
 use ptr_models::planning::{CommandStrategy, CommandVisibility, CommandsConfig, ComponentConfig};
 use ptr_models::train::data::{run_data, DataError, RunData};
@@ -100,6 +99,9 @@ pub struct TrainArgs {
     /// command-specific sets (the "command-specific clustering" ablation).
     #[arg(long, requires = "commands")]
     pub no_command_points: bool,
+    /// With --commands: the standard deviation of the command embedding's initial rows.
+    #[arg(long, requires = "commands")]
+    pub command_embed_std: Option<f64>,
 }
 
 impl TrainArgs {
@@ -146,36 +148,34 @@ impl TrainArgs {
         run_data(data, held_out, &self.out, train, val, self.seed)
     }
 
-    /// With `--commands`: the command component added to `cfg`, commands on (all visible) in
-    /// `sample`; returns the training visibility schedule and the prediction-evaluation features
-    /// (every command unknown). Without: `(None, sample)`. Either way both feature configs carry
-    /// what `cfg`'s components read (`SampleConfig::for_components`: reachable lanes, filtered by
-    /// the visible command, so the prediction evaluation keeps every lane).
-    pub fn apply_commands(
-        &self,
-        cfg: &mut MtrConfig,
-        sample: &mut SampleConfig,
-    ) -> Result<(Option<CommandVisibility>, SampleConfig), Box<dyn Error>> {
-        *sample = sample.for_components(&cfg.components);
-        let Some(name) = &self.commands else {
-            return Ok((None, sample.clone()));
-        };
-        let strategy = CommandStrategy::from_name(name)
-            .ok_or_else(|| format!("--commands {name}: expected preset, onehot or mlp"))?;
-        cfg.components
-            .0
-            .push(ComponentConfig::Commands(CommandsConfig {
-                command_intention_points: !self.no_command_points,
-                ..CommandsConfig::with_strategy(strategy)
-            }));
-        *sample = sample.with_command_visibility(1.0, true);
-        let eval = sample.with_command_visibility(0.0, false);
+    /// With `--commands`: the command component added to `cfg` (its strategy, command points and
+    /// embedding initialisation from the flags). Returns the training visibility schedule of
+    /// `--command-schedule` (`train_run::FeatureSets::for_model` applies it to models with a
+    /// command component).
+    pub fn apply_commands(&self, cfg: &mut MtrConfig) -> Result<CommandVisibility, Box<dyn Error>> {
         let schedule = match self.command_schedule.as_str() {
             "paper" => CommandVisibility::paper(),
             "always" => CommandVisibility::always(),
             s => return Err(format!("--command-schedule {s}: expected paper or always").into()),
         };
-        Ok((Some(schedule), eval))
+        let Some(name) = &self.commands else {
+            return Ok(schedule);
+        };
+        let strategy = CommandStrategy::from_name(name)
+            .ok_or_else(|| format!("--commands {name}: expected preset, onehot or mlp"))?;
+        let c = CommandsConfig {
+            command_intention_points: !self.no_command_points,
+            embed_init_std: self
+                .command_embed_std
+                .unwrap_or_else(CommandsConfig::default_embed_init_std),
+            ..CommandsConfig::with_strategy(strategy)
+        };
+        // A config that already has a command component (PTR) gets the flags' one instead.
+        cfg.components
+            .0
+            .retain(|x| !matches!(x, ComponentConfig::Commands(_)));
+        cfg.components.0.insert(0, ComponentConfig::Commands(c));
+        Ok(schedule)
     }
 
     /// The model config of `--config` (else the recipe's) with the loss flags applied.

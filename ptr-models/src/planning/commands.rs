@@ -26,7 +26,7 @@
 //! (`features::sample`), and evaluation for prediction hides them all.
 
 use ptr_core::nn::{join_path, Dropout, Embedding, EmbeddingConfig, Mlp, MlpConfig};
-use ptr_core::nn::{Module, ParamVisitor, ParamVisitorMut};
+use ptr_core::nn::{Module, Param, ParamVisitor, ParamVisitorMut};
 use ptr_core::prelude::*;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -79,6 +79,10 @@ pub struct CommandsConfig {
     /// Dropout on `e_c` during training.
     #[serde(default)]
     pub dropout: f64,
+    /// Standard deviation of the embedding's initial N(0, std^2) rows (PyTorch's `nn.Embedding`:
+    /// 1). See [`CommandsConfig::default_embed_init_std`] for the default.
+    #[serde(default = "CommandsConfig::default_embed_init_std")]
+    pub embed_init_std: f64,
 }
 
 impl Default for CommandsConfig {
@@ -88,6 +92,7 @@ impl Default for CommandsConfig {
             command_intention_points: true,
             embed_dim: None,
             dropout: 0.0,
+            embed_init_std: Self::default_embed_init_std(),
         }
     }
 }
@@ -98,6 +103,11 @@ impl CommandsConfig {
             strategy,
             ..Self::default()
         }
+    }
+
+    /// 1, PyTorch's `nn.Embedding` initialisation (the paper gives none).
+    pub fn default_embed_init_std() -> f64 {
+        1.0
     }
 
     /// The embedding width the strategy needs (None: no embedding).
@@ -133,6 +143,12 @@ impl CommandsConfig {
             }
             _ => {}
         }
+        if !(self.embed_init_std.is_finite() && self.embed_init_std >= 0.0) {
+            return Err(bad(
+                "embed_init_std",
+                format!("{} is not a finite value >= 0", self.embed_init_std),
+            ));
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(bad("dropout", format!("{} not in [0, 1)", self.dropout)));
         }
@@ -154,9 +170,14 @@ impl CommandsConfig {
         rng: &mut StdRng,
     ) -> Result<CommandComponent<B>, ComponentError> {
         self.validate(w)?;
-        let embedding = self
-            .needed_dim(w)
-            .map(|d| EmbeddingConfig::new(Command::ALL.len(), d).init(device, rng));
+        let embedding = self.needed_dim(w).map(|d| {
+            let n = Command::ALL.len();
+            let mut e = EmbeddingConfig::new(n, d).init(device, rng);
+            if self.embed_init_std != 1.0 {
+                e.weight = Param::new(e.weight.val().mul_scalar(self.embed_init_std));
+            }
+            e
+        });
         let fusion = (self.strategy == CommandStrategy::Mlp).then(|| {
             MlpConfig::new(2 * w.encoder, &[w.encoder, w.encoder])
                 .with_norm(false)

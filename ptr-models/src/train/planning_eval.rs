@@ -50,7 +50,9 @@ pub fn planning_view(scenario: &Scenario, t: usize) -> Result<Scenario, Planning
 
 /// Every planning view of `scenarios` (each scene at each test step), with the views that could not
 /// be built.
-pub fn planning_views(scenarios: &[Scenario]) -> (Vec<(usize, usize, Scenario)>, Vec<SkippedScene>) {
+pub fn planning_views(
+    scenarios: &[Scenario],
+) -> (Vec<(usize, usize, Scenario)>, Vec<SkippedScene>) {
     let (mut views, mut skipped) = (Vec::new(), Vec::new());
     for (si, s) in scenarios.iter().enumerate() {
         let len = s.tracks.first().map_or(0, |t| t.states.len());
@@ -217,4 +219,46 @@ pub fn planning_headline(r: &PlanningReport) -> std::collections::BTreeMap<Strin
         m.insert("fde".into(), f);
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::planning::NUM_NEIGHBOURS;
+    use crate::scenario::synth::{generate, SynthConfig};
+
+    #[test]
+    fn views_put_the_sdc_first_at_each_test_step() {
+        let s = generate(&SynthConfig::light(), 5);
+        let len = s.tracks[0].states.len();
+        let (views, skipped) = planning_views(std::slice::from_ref(&s));
+        assert_eq!(views.len() + skipped.len(), test_steps(len).len());
+        assert!(!views.is_empty());
+        for (_, t, v) in &views {
+            assert_eq!(v.current_time_index as usize, *t);
+            assert_eq!(v.scenario_id, format!("{}@{t}", s.scenario_id));
+            assert_eq!(v.tracks_to_predict[0].track_index, s.sdc_track_index);
+            assert!(v.tracks_to_predict.len() <= 1 + NUM_NEIGHBOURS);
+            for r in &v.tracks_to_predict {
+                assert!(s.tracks[r.track_index as usize].states[*t].valid);
+            }
+        }
+    }
+
+    /// Constant velocity: its plan is the SDC's own extrapolation, so at 1 s the planning error is
+    /// what the logged ego path deviates from a straight line in 1 s (small for a car), and the
+    /// number of instances is the number of views.
+    #[test]
+    fn constant_velocity_planning_scores_every_view() {
+        let scenes: Vec<_> = (0..3).map(|i| generate(&SynthConfig::light(), i)).collect();
+        let (views, _) = planning_views(&scenes);
+        let ev = constant_velocity_planning(&scenes);
+        assert_eq!(ev.report.instances as usize + ev.skipped.len(), views.len());
+        assert!(ev.report.instances > 0);
+        let pe1 = ev.report.planning_error_1s;
+        assert!(pe1.is_finite() && pe1 < 2.0, "{:?}", ev.report);
+        assert!(ev.report.planning_error_5s >= pe1, "{:?}", ev.report);
+        let h = planning_headline(&ev.report);
+        assert_eq!(h["pe_1s"], pe1);
+    }
 }
