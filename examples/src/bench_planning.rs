@@ -21,16 +21,21 @@ use rand::SeedableRng;
 const BATCH: usize = 4;
 const STEPS: usize = 6;
 
-/// The batches of `scenes` and the featurisation milliseconds per scene.
+/// The batches of `scenes` and the featurisation milliseconds per scene (the fastest of 3
+/// passes: the first pays for cold caches).
 fn batches(scenes: &[Scenario], cfg: &SampleConfig) -> (Vec<MtrBatch>, f64) {
-    let mut rng = StdRng::seed_from_u64(0);
-    let t = Instant::now();
-    let samples: Vec<_> = scenes
-        .iter()
-        .filter_map(|s| build_sample(s, cfg, &mut rng).ok())
-        .collect();
-    let ms = t.elapsed().as_secs_f64() * 1e3 / scenes.len() as f64;
-    (samples.chunks(BATCH).map(collate).collect(), ms)
+    let mut best = f64::INFINITY;
+    let mut samples = Vec::new();
+    for _ in 0..3 {
+        let mut rng = StdRng::seed_from_u64(0);
+        let t = Instant::now();
+        samples = scenes
+            .iter()
+            .filter_map(|s| build_sample(s, cfg, &mut rng).ok())
+            .collect();
+        best = best.min(t.elapsed().as_secs_f64() * 1e3 / scenes.len() as f64);
+    }
+    (samples.chunks(BATCH).map(collate).collect(), best)
 }
 
 /// Scenes per second of `STEPS` AdamW steps (forward, every loss, backward, update) after one
@@ -55,7 +60,8 @@ fn train_rate<B: AutodiffBackend>(cfg: &MtrConfig, batches: &[MtrBatch]) -> f64 
 
 /// `train_tiny_mtr_scenes_per_s`, `train_tiny_mtr_lanes_scenes_per_s` and the featurisation
 /// `features_ms_per_scene_mtr` / `features_ms_per_scene_lanes` (commands on, 90 % visible, so
-/// the lanes of most vehicles are filtered by their command, as in training).
+/// the lanes of most vehicles are filtered by their command, as in training), and the mean
+/// valid lanes per center agent `lanes_per_center_agent`.
 pub fn bench_planning_train<B: AutodiffBackend>() -> Vec<(String, f64)> {
     let scenes = generate_dataset(&SynthConfig::default(), 2 * BATCH, 7);
     let base = SampleConfig {
@@ -74,6 +80,19 @@ pub fn bench_planning_train<B: AutodiffBackend>() -> Vec<(String, f64)> {
     )]);
     let (plain_batches, plain_ms) = batches(&scenes, &base);
     let (lane_batches, lane_ms) = batches(&scenes, &base.for_components(&lanes.components));
+    let (mut valid, mut agents) = (0usize, 0usize);
+    for m in lane_batches
+        .iter()
+        .filter_map(|b| b.reachable_lanes_mask.as_ref())
+    {
+        let p = m.shape[2];
+        agents += m.shape[0];
+        valid += m
+            .data
+            .chunks(p)
+            .filter(|c| c.iter().any(|&v| v > 0.0))
+            .count();
+    }
     vec![
         (
             "train_tiny_mtr_scenes_per_s".into(),
@@ -85,5 +104,9 @@ pub fn bench_planning_train<B: AutodiffBackend>() -> Vec<(String, f64)> {
         ),
         ("features_ms_per_scene_mtr".into(), plain_ms),
         ("features_ms_per_scene_lanes".into(), lane_ms),
+        (
+            "lanes_per_center_agent".into(),
+            valid as f64 / agents.max(1) as f64,
+        ),
     ]
 }
