@@ -15,6 +15,10 @@
 //!   (weight decay 0.01), no warm-up, step decay 0.5 at epochs 22, 24, 26, 28 (floor 0.01),
 //!   global-norm clip 1000, 30 epochs, batch 80 (10 per GPU on 8 GPUs), 768 polylines, no
 //!   learning-rate groups, evaluation every epoch.
+//! - `ptr`: the PTR paper's optimisation ("Experimental Setup"): `mtr`'s, with the step decay 0.5
+//!   every 2 epochs from epoch 20 to 30 (milestones 20, 22, ..., 30) and 5 fine-tuning epochs after
+//!   it (35 epochs). The losses' curriculum and the commands' visibility schedule are fractions of
+//!   training (`models::ptr`, `planning::CommandVisibility::paper`), so they follow any budget.
 //!
 //! A recipe file is a JSON object of [`Recipe`]'s fields; fields left out take the `cpu` recipe's
 //! values, unknown fields are errors naming the file and the key.
@@ -105,7 +109,7 @@ pub enum RecipeError {
 }
 
 impl Recipe {
-    pub const NAMES: [&'static str; 3] = ["quick", "cpu", "mtr"];
+    pub const NAMES: [&'static str; 4] = ["quick", "cpu", "mtr", "ptr"];
 
     /// The `cpu` preset (module docs).
     pub fn cpu() -> Self {
@@ -168,12 +172,27 @@ impl Recipe {
         }
     }
 
+    /// The `ptr` preset (module docs).
+    pub fn ptr() -> Self {
+        Recipe {
+            name: "ptr".into(),
+            schedule: Schedule::StepDecay {
+                milestones: vec![20.0, 22.0, 24.0, 26.0, 28.0, 30.0],
+                gamma: 0.5,
+                min_factor: 0.0,
+            },
+            epochs: 35,
+            ..Self::mtr()
+        }
+    }
+
     /// A preset by name (`NAMES`).
     pub fn named(name: &str) -> Option<Self> {
         match name {
             "quick" => Some(Self::quick()),
             "cpu" => Some(Self::cpu()),
             "mtr" => Some(Self::mtr()),
+            "ptr" => Some(Self::ptr()),
             _ => None,
         }
     }
@@ -310,6 +329,15 @@ mod tests {
         assert_eq!(m.lr_milestones, TrainerConfig::default().lr_milestones);
         assert!(Recipe::mtr().mtr_lr_groups(&MtrConfig::tiny()).is_empty());
         assert!(!Recipe::cpu().mtr_lr_groups(&MtrConfig::tiny()).is_empty());
+        // PTR's: x0.5 every 2 epochs from 20 to 30, then 5 fine-tuning epochs at 1/64.
+        let p = Recipe::ptr();
+        let t = p.trainer_config(0, None, Vec::new());
+        assert_eq!((p.epochs, t.lr, t.warmup_steps), (35, 1e-4, 0));
+        let at = |epoch: u64| t.lr_at_step(epoch, 0) / 1e-4;
+        assert_eq!(
+            [at(19), at(20), at(22), at(29), at(30), at(34)],
+            [1.0, 0.5, 0.25, 1.0 / 32.0, 1.0 / 64.0, 1.0 / 64.0]
+        );
     }
 
     #[test]
