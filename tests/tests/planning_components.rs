@@ -13,7 +13,8 @@
 //! - a checkpoint of MTR + commands loads as that model and predicts identically;
 //! - bad component configs are errors naming the component and the field;
 //! - the reachable-lanes component joins the encoder and every decoder layer, changes the output,
-//!   trains every new parameter, and fails naming the input on a batch without lanes.
+//!   trains every new parameter, loads from a checkpoint as the same model, and fails naming
+//!   the input on a batch without lanes.
 
 mod support;
 
@@ -859,4 +860,44 @@ fn the_lanes_component_without_lanes_in_the_batch_fails_naming_them() {
     )]);
     let m: Mtr<A> = cfg.init(table, &Default::default(), 5);
     m.forward(&MtrInput::<A>::from_batch(&batch, &Default::default()));
+}
+
+/// A checkpoint of MTR + reachable lanes (after a training-mode forward, so the lane PointNet's
+/// batch-norm statistics are no longer their initial values) loads as that model and predicts
+/// identically.
+#[test]
+fn a_checkpoint_with_reachable_lanes_loads_and_predicts_identically() {
+    let (batch, table, cfg) = lanes_data();
+    let dev = Default::default();
+    let input = MtrInput::<A>::from_batch(&batch, &dev);
+    let m: Mtr<A> = cfg.init(table.clone(), &dev, 12).train();
+    let _ = no_grad(|| m.forward(&input));
+    let run = tempfile::tempdir().unwrap();
+    table
+        .to_points()
+        .save(&run.path().join("intention_points.json"))
+        .unwrap();
+    let json = serde_json::to_string_pretty(&cfg).unwrap();
+    assert!(json.contains("\"reachable_lanes\""), "{json}");
+    let optim = AdamW::new(AdamWConfig::default());
+    let ckpt = run.path().join("checkpoints");
+    save_checkpoint(&ckpt, &m, &optim, &TrainerState::new(0), &json).unwrap();
+    let back: Mtr<CpuBackend<f32>> = load_mtr_checkpoint(run.path(), None).unwrap();
+    assert_eq!(back.config, cfg);
+    assert_eq!(back.extensions.names(), ["reachable_lanes"]);
+    let a = no_grad(|| m.eval().forward(&input));
+    let fresh: Mtr<A> = cfg.init(table, &dev, 12);
+    let f = no_grad(|| fresh.eval().forward(&input));
+    let last = |o: &MtrOutput<A>| o.layers.last().unwrap().trajs.to_vec_f32();
+    assert!(
+        max_abs_diff(&last(&a), &last(&f)) > 1e-4,
+        "the training forward left the running statistics as they were"
+    );
+    let b = back
+        .eval()
+        .forward(&MtrInput::from_batch(&batch, &Default::default()));
+    for (x, y) in a.layers.iter().zip(&b.layers) {
+        assert_eq!(x.trajs.to_vec_f32(), y.trajs.to_vec_f32());
+        assert_eq!(x.scores.to_vec_f32(), y.scores.to_vec_f32());
+    }
 }
