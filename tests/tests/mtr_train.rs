@@ -16,12 +16,17 @@ use ptr_core::prelude::*;
 use ptr_models::features::array::Array;
 use ptr_models::features::batch::LoaderConfig;
 use ptr_models::features::batch::MtrBatch;
+use ptr_models::features::reachable_lanes::ReachableLaneConfig;
 use ptr_models::features::sample::SampleConfig;
 use ptr_models::loss::mtr_loss;
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::evaluate::evaluate_baseline;
+use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
+use ptr_models::models::mtr::IntentionTable;
 use ptr_models::models::mtr::{Mtr, MtrConfig, MtrInput, MtrTargets};
-use ptr_models::planning::{CommandStrategy, CommandsConfig, ComponentConfig, ComponentsConfig};
+use ptr_models::planning::{
+    CommandStrategy, CommandVisibility, CommandsConfig, ComponentConfig, ComponentsConfig, Ramp,
+};
 use ptr_models::scenario::{ObjectType, Scenario};
 use ptr_models::train::mtr::{headline_metrics, mtr_output_lr_groups};
 use ptr_models::train::{
@@ -528,4 +533,161 @@ fn lr_groups_scale_the_adamw_update() {
     }
     let b = |m: &ptr_core::nn::Linear<B>| m.bias.as_ref().unwrap().val().to_vec_f32();
     assert_eq!(b(&plain), b(&grouped));
+}
+
+/// PTR (`models::ptr`: MTR plus commands, reachable lanes, collision and dynamics) on tiny widths,
+/// its losses switched on at progress 1/2 so that the resumed half of the run has them, commands
+/// visible by a schedule that falls over the run, dropout in the command embedding.
+fn ptr_run() -> (MtrConfig, IntentionTable, SampleConfig, CommandVisibility) {
+    let mut cfg = ptr_models::models::ptr::ptr_config(MtrConfig::tiny());
+    for c in &mut cfg.components.0 {
+        match c {
+            ComponentConfig::Commands(x) => x.dropout = 0.1,
+            ComponentConfig::Collision(x) => x.weight.on_from = 0.5,
+            ComponentConfig::Dynamics(x) => x.weight.on_from = 0.5,
+            _ => {}
+        }
+    }
+    let mut sc = s::sample_config(32).with_command_visibility(1.0, true);
+    sc.reachable = Some(ReachableLaneConfig {
+        num_lanes: 16,
+        ..Default::default()
+    });
+    let sc = sc.for_components(&cfg.components);
+    let mut ip = s::intention(&s::scenes(6, 3), &sc, 16);
+    if ip.vehicle_commands.is_none() {
+        ip.vehicle_commands = Some(std::array::from_fn(|_| ip.sets[0].clone()));
+    }
+    let vis = CommandVisibility {
+        visible: Ramp {
+            from: 0.9,
+            to: 0.1,
+            start: 0.3,
+            end: 1.0,
+        },
+        sdc_keeps_command: true,
+    };
+    (cfg, ip, sc, vis)
+}
+
+/// A source that fails at one step, as a run killed there: the steps before it and their
+/// checkpoints are the uninterrupted run's (a `max_steps` limit would not do: it shortens the run,
+/// and with it the progress that the schedules read).
+struct FailsAt(MtrSource, u64);
+
+impl BatchSource<MtrBatch> for FailsAt {
+    type Error = MtrBatchError;
+    fn num_batches(&self, epoch: u64) -> usize {
+        self.0.num_batches(epoch)
+    }
+    fn batches(
+        &self,
+        ctx: &TrainContext,
+        start: usize,
+    ) -> Box<dyn Iterator<Item = Result<Loaded<MtrBatch>, MtrBatchError>> + '_> {
+        let (step, fail, epoch) = (ctx.step, self.1, ctx.epoch);
+        Box::new(self.0.batches(ctx, start).enumerate().map(move |(i, b)| {
+            if step + i as u64 == fail {
+                return Err(MtrBatchError {
+                    epoch,
+                    batch: start + i,
+                    failures: Vec::new(),
+                });
+            }
+            b
+        }))
+    }
+}
+
+/// PTR with every component on resumes exactly: a run killed before step 5 and resumed from its
+/// last checkpoint continues with the uninterrupted run's losses (the collision and dynamics
+/// terms on from progress 1/2, the command visibility falling); the checkpoint loads as PTR and
+/// predicts bit for bit like the trained model.
+#[test]
+fn ptr_resumes_with_identical_losses_and_loads_as_ptr() {
+    const STOP: u64 = 4;
+    let scenes = s::scenes(6, 3);
+    let (cfg, ip, sc, vis) = ptr_run();
+    let dev = Default::default();
+    let src = || {
+        let mut m = MtrSource::new(
+            scenes.clone(),
+            sc.clone(),
+            LoaderConfig {
+                batch_size: 2,
+                seed: 9,
+                workers: 2,
+                prefetch: 2,
+                ..LoaderConfig::default()
+            },
+        );
+        m.visibility = Some(vis.clone());
+        m
+    };
+    let tcfg = |out: &std::path::Path| TrainerConfig {
+        epochs: 2,
+        lr: 1e-3,
+        seed: 5,
+        log_every: 1,
+        checkpoint_every: 1,
+        out_dir: Some(out.to_path_buf()),
+        progress: false,
+        ..TrainerConfig::default()
+    };
+    let (full_tmp, part_tmp) = (tmpdir(), tmpdir());
+    let (full_dir, part_dir) = (full_tmp.path(), part_tmp.path());
+    let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(full_dir)).unwrap();
+    full.fit(&src(), &mut |_, _| Ok(BTreeMap::new())).unwrap();
+    let mut first = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(part_dir)).unwrap();
+    let killed = first.fit(&FailsAt(src(), STOP), &mut |_, _| Ok(BTreeMap::new()));
+    assert!(killed.is_err(), "the failing batch stops the run");
+    assert_eq!(first.state.step, STOP);
+    drop(first);
+    let mut resumed = Trainer::resume(
+        cfg.init::<B>(ip.clone(), &dev, 77),
+        tcfg(part_dir),
+        &part_dir.join("checkpoints"),
+        &dev,
+    )
+    .unwrap();
+    resumed
+        .fit(&src(), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    assert_eq!(full.losses.len(), 6);
+    assert_eq!(resumed.losses, full.losses[STOP as usize..].to_vec());
+    // The terms that switch on at 1/2 are in the log after it, not before.
+    let log = std::fs::read_to_string(full_dir.join("train.jsonl")).unwrap();
+    let steps: Vec<serde_json::Value> = log
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .filter(|e: &serde_json::Value| e.get("loss").is_some())
+        .collect();
+    let has = |e: &serde_json::Value, k: &str| e.as_object().unwrap().keys().any(|x| x.contains(k));
+    assert!(steps.iter().any(|e| has(e, "collision")), "{log}");
+    assert!(steps.iter().any(|e| has(e, "dynamics")), "{log}");
+
+    // The trained model's checkpoint loads as PTR and predicts the same.
+    ip.to_points()
+        .save(&full_dir.join("intention_points.json"))
+        .unwrap();
+    let back: Mtr<ptr_backend_cpu::CpuBackend<f32>> = load_mtr_checkpoint(full_dir, None).unwrap();
+    assert_eq!(back.config, cfg);
+    assert_eq!(
+        back.extensions.names(),
+        ["commands", "reachable_lanes", "collision", "dynamics"]
+    );
+    let batch = s::batch(&scenes[..2], &sc);
+    let a = no_grad(|| {
+        full.model
+            .clone()
+            .eval()
+            .forward(&MtrInput::from_batch(&batch, &dev))
+    });
+    let b = back
+        .eval()
+        .forward(&MtrInput::from_batch(&batch, &Default::default()));
+    for (x, y) in a.layers.iter().zip(&b.layers) {
+        assert_eq!(x.trajs.to_vec_f32(), y.trajs.to_vec_f32());
+        assert_eq!(x.scores.to_vec_f32(), y.scores.to_vec_f32());
+    }
 }
