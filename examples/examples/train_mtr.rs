@@ -16,20 +16,13 @@ use std::time::Instant;
 
 use clap::Parser;
 use ptr_examples::cli::train_args::TrainArgs;
-use ptr_examples::cli::train_run::{train_model, FeatureSets};
+use ptr_examples::cli::train_run::{train_model, FeatureSets, TrainBackend as B};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::table::{behaviour_table, comparison_table};
 use ptr_models::train::mtr::{behaviour_reports, headline_metrics};
 use ptr_models::train::mtr_diagnostics::{draw_prediction, stationary_probe};
 use ptr_models::train::{evaluate_mtr, plot_log};
 use serde_json::json;
-
-/// The training backend, chosen by cargo feature: the CPU backend by default, wgpu with
-/// `--features wgpu` (autodiff on top of either).
-#[cfg(not(feature = "wgpu"))]
-type B = ptr_backend_cpu::CpuAutodiff<f32>;
-#[cfg(feature = "wgpu")]
-type B = ptr_core::autodiff::Autodiff<ptr_backend_wgpu::WgpuBackend>;
 
 #[derive(Parser, Debug)]
 #[command(about = "Train MTR and compare it with constant velocity")]

@@ -17,7 +17,7 @@ use std::error::Error;
 
 use clap::Parser;
 use ptr_examples::cli::train_args::TrainArgs;
-use ptr_examples::cli::train_run::{evaluate_model, train_model, FeatureSets};
+use ptr_examples::cli::train_run::{evaluate_model, train_model, FeatureSets, TrainBackend as B};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::table::behaviour_table;
 use ptr_models::models::ptr::ptr_config;
@@ -25,11 +25,6 @@ use ptr_models::train::command_plans::draw_command_plans;
 use ptr_models::train::mtr::behaviour_reports;
 use ptr_models::train::planning_eval::{constant_velocity_planning, planning_headline};
 use serde_json::json;
-
-#[cfg(not(feature = "wgpu"))]
-type B = ptr_backend_cpu::CpuAutodiff<f32>;
-#[cfg(feature = "wgpu")]
-type B = ptr_core::autodiff::Autodiff<ptr_backend_wgpu::WgpuBackend>;
 
 #[derive(Parser, Debug)]
 #[command(about = "Train PTR and MTR on the same data and compare them with constant velocity")]

@@ -183,33 +183,57 @@ fn resume_continues_with_identical_losses() {
     assert_eq!(last["skipped_scenes"].as_f64(), Some(2.0), "{log}");
 }
 
-/// Wraps a source and poisons one feature of batch `bad` with a NaN.
-struct Poisoned(MtrSource, usize);
+/// Wraps a source and changes what it serves: `f(step, batch index in the epoch, batch)`.
+struct Tampered<F>(MtrSource, F);
 
-impl BatchSource<MtrBatch> for Poisoned {
+type Served = Result<Loaded<MtrBatch>, MtrBatchError>;
+
+impl<F: Fn(u64, usize, Served) -> Served + Send + Sync> BatchSource<MtrBatch> for Tampered<F> {
     type Error = MtrBatchError;
     fn num_batches(&self, epoch: u64) -> usize {
         self.0.num_batches(epoch)
     }
-    fn batches(
-        &self,
-        ctx: &TrainContext,
-        start: usize,
-    ) -> Box<dyn Iterator<Item = Result<Loaded<MtrBatch>, MtrBatchError>> + '_> {
-        let bad = self.1;
-        Box::new(self.0.batches(ctx, start).enumerate().map(move |(i, b)| {
-            b.map(|mut l| {
-                if start + i == bad {
-                    l.batch
-                        .obj_trajs
-                        .data
-                        .iter_mut()
-                        .for_each(|v| *v = f32::NAN);
-                }
-                l
-            })
-        }))
+    fn batches(&self, ctx: &TrainContext, start: usize) -> Box<dyn Iterator<Item = Served> + '_> {
+        let (f, step) = (&self.1, ctx.step);
+        Box::new(
+            self.0
+                .batches(ctx, start)
+                .enumerate()
+                .map(move |(i, b)| f(step + i as u64, start + i, b)),
+        )
     }
+}
+
+/// `src` with one feature of batch `bad` poisoned with a NaN.
+fn poisoned(src: MtrSource, bad: usize) -> Tampered<impl Fn(u64, usize, Served) -> Served> {
+    Tampered(src, move |_, b, served: Served| {
+        served.map(|mut l| {
+            if b == bad {
+                l.batch
+                    .obj_trajs
+                    .data
+                    .iter_mut()
+                    .for_each(|v| *v = f32::NAN);
+            }
+            l
+        })
+    })
+}
+
+/// `src` failing at step `fail`, as a run killed there: the steps before it and their checkpoints
+/// are the uninterrupted run's (a `max_steps` limit would not do: it shortens the run, and with
+/// it the progress that the schedules read).
+fn fails_at(src: MtrSource, fail: u64) -> Tampered<impl Fn(u64, usize, Served) -> Served> {
+    Tampered(src, move |step, b, served: Served| {
+        if step == fail {
+            return Err(MtrBatchError {
+                epoch: 0,
+                batch: b,
+                failures: Vec::new(),
+            });
+        }
+        served
+    })
 }
 
 #[test]
@@ -227,7 +251,7 @@ fn non_finite_loss_stops_and_names_the_batch() {
         progress: false,
         ..TrainerConfig::default()
     };
-    let src = Poisoned(source(scenes, 32, 1, 0), 1);
+    let src = poisoned(source(scenes, 32, 1, 0), 1);
     let epoch0 = TrainContext::new(0, 0, 0, None);
     let first_batch_ids = src.0.batches(&epoch0, 1).next().unwrap().unwrap();
     let first_batch_ids = first_batch_ids.batch.scenario_ids;
@@ -570,35 +594,6 @@ fn ptr_run() -> (MtrConfig, IntentionTable, SampleConfig, CommandVisibility) {
     (cfg, ip, sc, vis)
 }
 
-/// A source that fails at one step, as a run killed there: the steps before it and their
-/// checkpoints are the uninterrupted run's (a `max_steps` limit would not do: it shortens the run,
-/// and with it the progress that the schedules read).
-struct FailsAt(MtrSource, u64);
-
-impl BatchSource<MtrBatch> for FailsAt {
-    type Error = MtrBatchError;
-    fn num_batches(&self, epoch: u64) -> usize {
-        self.0.num_batches(epoch)
-    }
-    fn batches(
-        &self,
-        ctx: &TrainContext,
-        start: usize,
-    ) -> Box<dyn Iterator<Item = Result<Loaded<MtrBatch>, MtrBatchError>> + '_> {
-        let (step, fail, epoch) = (ctx.step, self.1, ctx.epoch);
-        Box::new(self.0.batches(ctx, start).enumerate().map(move |(i, b)| {
-            if step + i as u64 == fail {
-                return Err(MtrBatchError {
-                    epoch,
-                    batch: start + i,
-                    failures: Vec::new(),
-                });
-            }
-            b
-        }))
-    }
-}
-
 /// PTR with every component on resumes exactly: a run killed before step 5 and resumed from its
 /// last checkpoint continues with the uninterrupted run's losses (the collision and dynamics
 /// terms on from progress 1/2, the command visibility falling); the checkpoint loads as PTR and
@@ -639,7 +634,7 @@ fn ptr_resumes_with_identical_losses_and_loads_as_ptr() {
     let mut full = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(full_dir)).unwrap();
     full.fit(&src(), &mut |_, _| Ok(BTreeMap::new())).unwrap();
     let mut first = Trainer::new(cfg.init::<B>(ip.clone(), &dev, 2), tcfg(part_dir)).unwrap();
-    let killed = first.fit(&FailsAt(src(), STOP), &mut |_, _| Ok(BTreeMap::new()));
+    let killed = first.fit(&fails_at(src(), STOP), &mut |_, _| Ok(BTreeMap::new()));
     assert!(killed.is_err(), "the failing batch stops the run");
     assert_eq!(first.state.step, STOP);
     drop(first);
@@ -676,18 +671,5 @@ fn ptr_resumes_with_identical_losses_and_loads_as_ptr() {
         back.extensions.names(),
         ["commands", "reachable_lanes", "collision", "dynamics"]
     );
-    let batch = s::batch(&scenes[..2], &sc);
-    let a = no_grad(|| {
-        full.model
-            .clone()
-            .eval()
-            .forward(&MtrInput::from_batch(&batch, &dev))
-    });
-    let b = back
-        .eval()
-        .forward(&MtrInput::from_batch(&batch, &Default::default()));
-    for (x, y) in a.layers.iter().zip(&b.layers) {
-        assert_eq!(x.trajs.to_vec_f32(), y.trajs.to_vec_f32());
-        assert_eq!(x.scores.to_vec_f32(), y.scores.to_vec_f32());
-    }
+    s::assert_same_predictions(&full.model, &back, &s::batch(&scenes[..2], &sc));
 }

@@ -596,18 +596,7 @@ fn a_checkpoint_of_mtr_with_commands_loads_as_that_model() {
     assert_eq!(back.config, cfg);
     assert_eq!(back.extensions.names(), ["commands"]);
     assert_eq!(back.intention, table);
-    let a = no_grad(|| {
-        m.clone()
-            .eval()
-            .forward(&MtrInput::from_batch(&batch, &dev))
-    });
-    let b = back
-        .eval()
-        .forward(&MtrInput::from_batch(&batch, &Default::default()));
-    for (x, y) in a.layers.iter().zip(&b.layers) {
-        assert_eq!(x.trajs.to_vec_f32(), y.trajs.to_vec_f32());
-        assert_eq!(x.scores.to_vec_f32(), y.scores.to_vec_f32());
-    }
+    s::assert_same_predictions(&m, &back, &batch);
 }
 
 #[test]

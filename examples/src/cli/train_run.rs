@@ -20,6 +20,13 @@ use ptr_models::train::mtr_eval::MtrEvaluation;
 use ptr_models::train::trainer::LrGroups;
 use ptr_models::train::{evaluate_mtr, evaluate_planning, MtrSource, Recipe, Trainer};
 
+/// The training backend of the examples, chosen by cargo feature: the CPU backend by default,
+/// wgpu with `--features wgpu` (autodiff on top of either).
+#[cfg(not(feature = "wgpu"))]
+pub type TrainBackend = ptr_backend_cpu::CpuAutodiff<f32>;
+#[cfg(feature = "wgpu")]
+pub type TrainBackend = ptr_core::autodiff::Autodiff<ptr_backend_wgpu::WgpuBackend>;
+
 /// The feature configs of one model: what it trains on, what prediction evaluation gives it
 /// (every command Unknown), what "commands given" gives it (each center agent's own command), and
 /// the training visibility schedule of the commands (None: the model reads no commands).

@@ -5,11 +5,12 @@
 
 use std::collections::BTreeMap;
 
+use ptr_core::prelude::*;
 use ptr_models::features::batch::{collate, MtrBatch};
 use ptr_models::features::intention_points::EndpointCollector;
 use ptr_models::features::sample::{build_sample, SampleConfig};
 use ptr_models::features::{CommandConfig, MtrFeatureConfig};
-use ptr_models::models::mtr::IntentionTable;
+use ptr_models::models::mtr::{IntentionTable, Mtr, MtrHooks, MtrInput};
 use ptr_models::scenario::synth::{generate_dataset, SynthConfig};
 use ptr_models::scenario::Scenario;
 use rand::rngs::StdRng;
@@ -62,4 +63,33 @@ pub fn intention(scenes: &[Scenario], cfg: &SampleConfig, k: usize) -> Intention
     }
     ip.per_type = per_type;
     IntentionTable::from_points(&ip, k).expect("k points per type")
+}
+
+/// Two models (any backends) predict the same on `batch` in eval mode, bit for bit (every
+/// decoder layer's trajectories and scores).
+pub fn assert_same_predictions<B1, H1, B2, H2>(a: &Mtr<B1, H1>, b: &Mtr<B2, H2>, batch: &MtrBatch)
+where
+    B1: Backend,
+    B2: Backend,
+    H1: MtrHooks<B1>,
+    H2: MtrHooks<B2>,
+{
+    fn host<B: Backend, H: MtrHooks<B>>(m: &Mtr<B, H>, batch: &MtrBatch) -> Vec<[Vec<f32>; 2]> {
+        no_grad(|| {
+            let o = m
+                .clone()
+                .eval()
+                .forward(&MtrInput::from_batch(batch, &Default::default()));
+            o.layers
+                .iter()
+                .map(|l| [l.trajs.to_vec_f32(), l.scores.to_vec_f32()])
+                .collect()
+        })
+    }
+    let (pa, pb) = (host(a, batch), host(b, batch));
+    assert_eq!(pa.len(), pb.len());
+    for (i, (x, y)) in pa.iter().zip(&pb).enumerate() {
+        assert_eq!(x[0], y[0], "layer {i}: trajectories differ");
+        assert_eq!(x[1], y[1], "layer {i}: scores differ");
+    }
 }
