@@ -232,13 +232,17 @@ fn each_command_strategy_changes_the_output_uses_command_anchors_and_trains() {
         CommandStrategy::OneHot,
         CommandStrategy::Mlp,
     ] {
-        let cfg = with_components(vec![ComponentConfig::Commands(
-            CommandsConfig::with_strategy(strategy),
-        )]);
+        // Unit-scale embedding rows (PyTorch's init), so that the untrained output shows the
+        // wiring clearly; the default's small rows start the model near MTR (commands.rs).
+        let unit = CommandsConfig {
+            embed_init_std: 1.0,
+            ..CommandsConfig::with_strategy(strategy)
+        };
+        let cfg = with_components(vec![ComponentConfig::Commands(unit.clone())]);
         let mut m: Mtr<A> = cfg.init(table.clone(), &dev, 5).require_grad();
         // The output depends on the commands through the strategy alone (per-type anchors for
         // everyone; eval mode: no dropout, running statistics) ...
-        let mut no_anchors = CommandsConfig::with_strategy(strategy);
+        let mut no_anchors = unit;
         no_anchors.command_intention_points = false;
         let plain_anchors: Mtr<A> = with_components(vec![ComponentConfig::Commands(no_anchors)])
             .init(table.clone(), &dev, 5)

@@ -80,7 +80,7 @@ pub struct CommandsConfig {
     #[serde(default)]
     pub dropout: f64,
     /// Standard deviation of the embedding's initial N(0, std^2) rows (PyTorch's `nn.Embedding`:
-    /// 1). See [`CommandsConfig::default_embed_init_std`] for the default.
+    /// 1). Default: [`CommandsConfig::default_embed_init_std`].
     #[serde(default = "CommandsConfig::default_embed_init_std")]
     pub embed_init_std: f64,
 }
@@ -105,9 +105,14 @@ impl CommandsConfig {
         }
     }
 
-    /// 1, PyTorch's `nn.Embedding` initialisation (the paper gives none).
+    /// 0.02 (the paper gives none). PyTorch's `nn.Embedding` default, N(0, 1), adds a unit-scale
+    /// vector to every query content of an agent from the first step; measured on the synthetic
+    /// world (`train_mtr --quick --commands preset`, seeds 0 and 1), it cost the pedestrians and
+    /// cyclists, whose command (`Vru`) carries nothing their type does not: 8 s minFDE 3.3 / 3.9 m
+    /// (seed 1) against MTR's 2.6 / 1.7 m, and 2.6 / 2.3 m with 0.02, the scale of BERT's and GPT's
+    /// embedding init. Small rows start the model as MTR and let training grow what helps.
     pub fn default_embed_init_std() -> f64 {
-        1.0
+        0.02
     }
 
     /// The embedding width the strategy needs (None: no embedding).
