@@ -136,6 +136,13 @@ fn forward<B: Backend>(args: &Args, inputs: &TensorFile) -> Result<TensorFile, B
     };
     let model = load_model::<B>(&args.weights, want.as_ref(), points.as_ref())?;
     let batch = batch_from_official_tensors(inputs, &args.inputs)?;
+    if model.config.components.reachable_lanes().is_some() && batch.reachable_lanes.is_none() {
+        return Err(format!(
+            "{}: the model has the reachable_lanes component but the inputs hold no reachable              lanes (run it with --components none, or without reachable_lanes)",
+            args.inputs.display()
+        )
+        .into());
+    }
     let device = B::Device::default();
     let input = MtrInput::<B>::from_batch(&batch, &device);
     let mut tensors = official_outputs(&model, &input);
