@@ -6,7 +6,9 @@
 //! - `commands`: PTR's high-level commands;
 //! - `lane_graph`, `reachable_lanes`: PTR's reachable-lane polylines;
 //! - `sample`: MTR + commands + reachable lanes, with teacher-student command masking;
-//! - `planning_sample`: the GameFormer/DIPP ego-centric planning sample (`reference/gameformer_dipp.md` 1);
+//! - `planning_sample`: the GameFormer/DIPP ego-centric planning sample (`reference/gameformer_dipp.md` 1),
+//!   with `planning_official` the official GameFormer pipeline value for value (`PlanningConfig::official`)
+//!   and `gameformer_inputs` every sample of a scenario under the GameFormer fixture's `input.*` names;
 //! - `kmeans`, `intention_points`: intention points per type and per vehicle command;
 //! - `batch`: padded collation and a deterministic, prefetching multi-threaded loader;
 //! - `toy`: hand-made scenarios (a T junction) for tests and pictures.
@@ -16,10 +18,12 @@ pub mod batch;
 pub mod commands;
 pub mod error;
 pub mod frame;
+pub mod gameformer_inputs;
 pub mod intention_points;
 pub mod kmeans;
 pub mod lane_graph;
 pub mod mtr_sample;
+pub mod planning_official;
 pub mod planning_sample;
 pub mod polylines;
 pub mod reachable_lanes;

@@ -21,6 +21,7 @@ use super::commands::{command_from_future, Command, CommandConfig, FutureState};
 use super::error::FeatureError;
 use super::frame::wrap_angle;
 use super::lane_graph::LaneGraph;
+use super::planning_official::official_arrays;
 
 pub const AGENT_DIM: usize = 9;
 pub const LANE_DIM: usize = 16;
@@ -38,6 +39,9 @@ pub struct PlanningConfig {
     pub crosswalk_points: usize,
     /// Commands of the ego plan (for PTR planning), from the ego's logged future.
     pub commands: CommandConfig,
+    /// The official GameFormer pipeline value for value, quirks included
+    /// (`planning_official.rs`); `false` is this module's own cleaner variant.
+    pub official: bool,
 }
 
 impl Default for PlanningConfig {
@@ -51,6 +55,17 @@ impl Default for PlanningConfig {
             crosswalks_per_agent: 4,
             crosswalk_points: 100,
             commands: CommandConfig::default(),
+            official: false,
+        }
+    }
+}
+
+impl PlanningConfig {
+    /// The official GameFormer open-loop inputs (`input.*` of the GameFormer fixture).
+    pub fn official() -> Self {
+        Self {
+            official: true,
+            ..Self::default()
         }
     }
 }
@@ -164,6 +179,9 @@ pub fn build_planning_sample(
             track: sdc,
             id: scenario.tracks[sdc].id,
         });
+    }
+    if cfg.official {
+        return Ok(official_sample(scenario, t, sdc, cfg));
     }
     let fr = EgoFrame::new(e.center_x, e.center_y, e.heading as f64);
 
@@ -364,6 +382,70 @@ pub fn build_planning_sample(
         gt_future_mask: gt_mask,
         ego_command,
     })
+}
+
+/// The sample of the official pipeline; masks as its consumers read the arrays (x != 0), the ego
+/// rows (history and GT) always valid.
+fn official_sample(
+    scenario: &Scenario,
+    t: usize,
+    sdc: usize,
+    cfg: &PlanningConfig,
+) -> PlanningSample {
+    let o = official_arrays(scenario, t, sdc, cfg);
+    let (h, na) = (cfg.history, cfg.num_neighbors + 1);
+    let nonzero = |a: &Array, stride: usize, shape: &[usize]| {
+        Array::from_vec(
+            a.data
+                .chunks_exact(stride)
+                .map(|r| f32::from(r[0] != 0.0))
+                .collect(),
+            shape,
+        )
+    };
+    let n0 = h * AGENT_DIM;
+    let ego = Array::from_vec(o.agents.data[..n0].to_vec(), &[h, AGENT_DIM]);
+    let neighbors = Array::from_vec(o.agents.data[n0..].to_vec(), &[na - 1, h, AGENT_DIM]);
+    let mut gt_mask = nonzero(&o.gt, FUTURE_DIM, &[na, cfg.future]);
+    gt_mask.data[..cfg.future].fill(1.0);
+    let fut: Vec<FutureState> = (0..cfg.future)
+        .map(|k| {
+            let g = o.gt.slice(&[0, k]);
+            FutureState {
+                x: g[0] as f64,
+                y: g[1] as f64,
+                heading: g[2] as f64,
+                vx: g[3] as f64,
+                vy: g[4] as f64,
+                valid: true,
+            }
+        })
+        .collect();
+    let ego_command = command_from_future(
+        &cfg.commands,
+        ObjectType::Vehicle,
+        (0.0, 0.0, 0.0),
+        &fut,
+        false,
+    );
+    let (l, c) = (cfg.lanes_per_agent, cfg.crosswalks_per_agent);
+    PlanningSample {
+        scenario_id: scenario.scenario_id.clone(),
+        timestep: t,
+        origin: o.origin.map(f64::from),
+        ego_mask: Array::from_vec(vec![1.0; h], &[h]),
+        neighbors_mask: nonzero(&neighbors, AGENT_DIM, &[na - 1, h]),
+        ego,
+        neighbors,
+        track_indices: o.rows,
+        map_lanes_mask: nonzero(&o.map_lanes, LANE_DIM, &[na, l, cfg.lane_points]),
+        map_lanes: o.map_lanes,
+        map_crosswalks_mask: nonzero(&o.map_crosswalks, 3, &[na, c, cfg.crosswalk_points]),
+        map_crosswalks: o.map_crosswalks,
+        gt_future_states: o.gt,
+        gt_future_mask: gt_mask,
+        ego_command,
+    }
 }
 
 /// A lane point reference: (lane index in the graph, point index).
@@ -632,7 +714,7 @@ fn segments_cross(a: (f64, f64), b: (f64, f64), c: (f64, f64), d: (f64, f64)) ->
     (d1 > 0.0) != (d2 > 0.0) && (d3 > 0.0) != (d4 > 0.0)
 }
 
-fn polygons_intersect(p: &[(f64, f64)], q: &[(f64, f64)]) -> bool {
+pub(super) fn polygons_intersect(p: &[(f64, f64)], q: &[(f64, f64)]) -> bool {
     if p.iter().any(|&v| point_in_polygon(v, q)) || q.iter().any(|&v| point_in_polygon(v, p)) {
         return true;
     }
