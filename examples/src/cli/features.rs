@@ -9,12 +9,17 @@
 //! `--official-typo` reproduces MTR's `'TYPE_PEDESTRAIN'` test (the pedestrian flag, channel 7 of
 //! `input.obj_trajs`, is then always 0): official checkpoints were trained on such inputs. Without it
 //! pedestrians carry their flag. A file with several scenarios needs `--scenario-id`.
+//!
+//! `--model gameformer` writes GameFormer's open-loop inputs instead: every sample `t in range(10,
+//! len - 50, 5)` of the official pipeline stacked under the GameFormer fixture's `input.*` names
+//! (`shared/data/gameformer/README.md` section 4.1; `input.ref_line` is not built).
 
 use std::error::Error;
 use std::path::PathBuf;
 
 use clap::Parser;
 use ptr_core::record::write_safetensors;
+use ptr_models::features::gameformer_inputs::gameformer_input_tensors;
 use ptr_models::features::{build_mtr_sample, MtrFeatureConfig};
 use ptr_models::models::mtr::official::sample_to_official_tensors;
 use ptr_models::scenario::read_scenarios;
@@ -30,6 +35,9 @@ pub struct Args {
     /// Output safetensors file.
     #[arg(long)]
     pub out: PathBuf,
+    /// Whose inputs: `mtr` or `gameformer`.
+    #[arg(long, default_value = "mtr")]
+    pub model: String,
     /// Reproduce the official pedestrian-flag typo (for official checkpoints).
     #[arg(long)]
     pub official_typo: bool,
@@ -55,18 +63,33 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
             .into())
         }
     };
-    let cfg = MtrFeatureConfig {
-        compat_official_typo: args.official_typo,
-        num_of_src_polylines: args.polylines,
-        ..MtrFeatureConfig::default()
-    };
-    let sample = build_mtr_sample(&scen, &cfg).map_err(|e| {
+    let fail = |e: &dyn std::fmt::Display| {
         format!(
             "{}: scenario {}: {e}",
             args.scenario.display(),
             scen.scenario_id
         )
-    })?;
+    };
+    match args.model.as_str() {
+        "mtr" => {}
+        "gameformer" => {
+            let file = gameformer_input_tensors(&scen).map_err(|e| fail(&e))?;
+            write_safetensors(&args.out, &file)?;
+            eprintln!(
+                "wrote {} ({} GameFormer samples)",
+                args.out.display(),
+                file.tensors["input.timestep"].numel()
+            );
+            return Ok(());
+        }
+        m => return Err(format!("--model {m}: expected mtr or gameformer").into()),
+    }
+    let cfg = MtrFeatureConfig {
+        compat_official_typo: args.official_typo,
+        num_of_src_polylines: args.polylines,
+        ..MtrFeatureConfig::default()
+    };
+    let sample = build_mtr_sample(&scen, &cfg).map_err(|e| fail(&e))?;
     let file = sample_to_official_tensors(&sample);
     write_safetensors(&args.out, &file)?;
     eprintln!(

@@ -3,6 +3,7 @@
 //! binary for all of them (each binary links the whole model stack once).
 
 mod cluster;
+mod gameformer_features;
 mod info;
 mod inspect;
 mod mtr_official;
