@@ -88,3 +88,44 @@ fn train_ptr_quick_reports_ptr_mtr_and_constant_velocity() {
         assert!(dir.join(m).join("train.jsonl").exists(), "{m} log");
     }
 }
+
+/// The end-to-end check of issue 16 (`train_ptr --quick`, its full 480 steps per model, 40 of the
+/// held-out scenes, seed 0): PTR beats constant velocity in prediction (every command Unknown)
+/// by a margin, and with the ego's command given its planning error at 5 s and its planning miss
+/// rate are below MTR's. Measured (this configuration, release): minADE PTR / CV = 0.982 / 1.456
+/// (0.67); planning pe_5s PTR / MTR = 7.08 / 8.56 m, miss rate 7.1 / 48.2 %; at half the budget
+/// (240 steps, seeds 0 and 1) the planning order held (pe_5s 8.48 / 10.30 and 7.44 / 9.32, miss
+/// rate 30.7 / 57.1 and 31.1 / 54.3) while PTR's prediction still lost to constant velocity, hence
+/// the full budget. About 4 minutes on 2 cores.
+#[test]
+fn train_ptr_quick_beats_constant_velocity_and_plans_better_than_mtr() {
+    let tmp = tmpdir();
+    let dir = tmp.path();
+    let args = [
+        "--quick",
+        "--val-scenes",
+        "40",
+        "--max-seconds",
+        "3000",
+        "--eval-every",
+        "0",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    let out = run_ok(&example_exe("train_ptr"), &args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let f = |m: &str, part: &str, k: &str| v[m][part][k].as_f64().unwrap();
+    let (ptr, cv) = (
+        f("ptr", "prediction", "min_ade"),
+        f("constant_velocity", "prediction", "min_ade"),
+    );
+    assert!(
+        ptr <= 0.85 * cv,
+        "PTR minADE {ptr} vs constant velocity {cv}: {v}"
+    );
+    for k in ["pe_5s", "miss_rate"] {
+        let (p, m) = (f("ptr", "planning", k), f("mtr", "planning", k));
+        assert!(p < m, "planning {k}: PTR {p} not below MTR {m}: {v}");
+    }
+}
