@@ -22,6 +22,12 @@
 //! - crosswalks: polygon edges densified with `ceil(len) * 2` interior steps (the closing vertex not
 //!   repeated), `linspace(0, n, 100, endpoint=False)` indices, headings with the last repeated.
 //!
+//! The fixture README's section 8 quirks that concern the inputs are kept as the official code has
+//! them, for the model to copy or guard: coordinates stay unnormalised (metres in the ego frame);
+//! column 8 carries the raw WOMD type, so a type-4 ("other") agent would index past GameFormer's
+//! `Embedding(4)`; a boundary with `boundary_type` 0 that is a road line gets its line type + 8,
+//! which can exceed the 11 rows of the boundary-type embedding (not seen on the fixture: max 10).
+//!
 //! Dropped on purpose: `ref_line` (the model ignores it) and the official crashes (a lane, boundary
 //! or exit lane id missing from the map raises in Python; here it is skipped). Masks: the official
 //! code has none; they are set as its consumers read them (x != 0), the ego rows always valid.

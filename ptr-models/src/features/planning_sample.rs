@@ -11,6 +11,9 @@
 //! right neighbours covering the current point with their own search; duplicate and subset sequences
 //! dropped; the first 6, each capped at 200 points and taken with stride 2 (100 points). The reference
 //! line (`ref_line`) is not built: the GameFormer model does not read it.
+//!
+//! `PlanningConfig::official()` instead reproduces the official GameFormer pipeline value for value,
+//! quirks included (`planning_official.rs`; equal to the GameFormer fixture's `input.*` bit for bit).
 
 use serde::{Deserialize, Serialize};
 
