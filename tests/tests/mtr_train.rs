@@ -673,3 +673,40 @@ fn ptr_resumes_with_identical_losses_and_loads_as_ptr() {
     );
     s::assert_same_predictions(&full.model, &back, &s::batch(&scenes[..2], &sc));
 }
+
+/// PTR `small` and `full` (every component) build, save, load as themselves and predict the same,
+/// bit for bit, on one synthetic scene with its reachable lanes (768 map polylines, as the full
+/// decoder collects 256 + 128 of them); their parameter counts are `ptr info`'s.
+#[test]
+fn ptr_small_and_full_save_load_and_predict_identically() {
+    let scenes = s::scenes(1, 8);
+    let mut sc = s::sample_config(768).with_command_visibility(1.0, true);
+    sc.reachable = Some(ReachableLaneConfig::default());
+    for (name, params) in [("small", 2_114_258), ("full", 78_027_030)] {
+        let cfg = ptr_models::models::ptr::named(name).unwrap();
+        let sc = sc.for_components(&cfg.components);
+        let k = cfg.decoder.num_intention_points;
+        let mut ip = IntentionTable::fan(k);
+        ip.vehicle_commands = Some(std::array::from_fn(|_| ip.sets[0].clone()));
+        let m: Mtr<B> = cfg.init(ip.clone(), &Default::default(), 4);
+        assert_eq!(m.num_params(), params, "{name}");
+        let run = tmpdir();
+        ip.to_points()
+            .save(&run.path().join("intention_points.json"))
+            .unwrap();
+        let optim = ptr_core::optim::AdamW::new(ptr_core::optim::AdamWConfig::default());
+        let json = serde_json::to_string(&cfg).unwrap();
+        ptr_models::train::checkpoint::save_checkpoint(
+            &run.path().join("checkpoints"),
+            &m,
+            &optim,
+            &ptr_models::train::TrainerState::new(0),
+            &json,
+        )
+        .unwrap();
+        let back: Mtr<ptr_backend_cpu::CpuBackend<f32>> =
+            load_mtr_checkpoint(run.path(), None).unwrap();
+        assert_eq!(back.config, cfg, "{name}");
+        s::assert_same_predictions(&m, &back, &s::batch(&scenes, &sc));
+    }
+}
