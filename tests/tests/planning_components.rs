@@ -639,6 +639,21 @@ fn bad_component_configs_name_the_component_and_field() {
         e.contains("commands") && e.contains("embed_dim") && e.contains("32"),
         "{e}"
     );
+    // A negative embedding init scale: an error naming the field.
+    let p = write(
+        "std.json",
+        serde_json::json!([{"commands": {"embed_init_std": -1.0, "command_intention_points": false}}]),
+    );
+    let e = MtrConfig::load(&p)
+        .unwrap()
+        .try_init::<CpuBackend<f32>>(IntentionTable::fan(16), &Default::default(), 0)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("commands") && e.contains("embed_init_std"),
+        "{e}"
+    );
     // Command anchors asked for, intention points without command sets.
     let p = write("points.json", serde_json::json!([{"commands": {}}]));
     let e = MtrConfig::load(&p)
