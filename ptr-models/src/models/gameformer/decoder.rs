@@ -1,0 +1,215 @@
+//! GameFormer's level-k decoder (`reference/gameformer_dipp.md` sections 4.2-4.3; fixture README
+//! sections 4.3 and 8).
+//!
+//! - Level 0 (`initial_stage`): agent i's query per mode is its own actor token in its own context,
+//!   `encodings[:, i, i]`, plus a mode embedding and an agent embedding; a CrossTransformer over
+//!   agent i's 111 encoder tokens and a GMM head give the level-0 trajectories and scores.
+//! - Level k >= 1 (`interaction_stage.{k-1}`): the shared FutureEncoder embeds every agent's
+//!   level-(k-1) modes, their softmax-weighted mean over modes (a mean: divided by M) passes a
+//!   SelfTransformer over the agents, and agent i's query `content^{k-1}_i + future_i` attends to
+//!   [the agents' interaction tokens (its own masked) | its encoder tokens].
+//!
+//! The per-agent decoders share weights and are independent, so the agents run as one batch
+//! `B * N`; the FutureEncoder, pooling and SelfTransformer do not depend on the decoded agent and
+//! run once per level (README 4.3 says the official per-agent recomputation is bit-identical).
+//! The agent's current (x, y) is added to the means after each GMM head; log-sigmas are not offset.
+
+use ptr_core::nn::{Embedding, EmbeddingConfig};
+use ptr_core::prelude::*;
+use rand::rngs::StdRng;
+
+use super::blocks::{CrossTransformer, FutureEncoder, GmmPredictor, SelfTransformer, Widths};
+use super::config::GameFormerConfig;
+use super::encoder::Encoded;
+
+#[derive(Clone, Debug)]
+pub struct InitialDecoder<B: Backend> {
+    pub multi_modal_query_embedding: Embedding<B>,
+    pub agent_query_embedding: Embedding<B>,
+    pub query_encoder: CrossTransformer<B>,
+    pub predictor: GmmPredictor<B>,
+}
+
+ptr_core::impl_module!(InitialDecoder {
+    multi_modal_query_embedding,
+    agent_query_embedding,
+    query_encoder,
+    predictor
+});
+
+#[derive(Clone, Debug)]
+pub struct InteractionDecoder<B: Backend> {
+    pub interaction_encoder: SelfTransformer<B>,
+    pub query_encoder: CrossTransformer<B>,
+    pub decoder: GmmPredictor<B>,
+}
+
+ptr_core::impl_module!(InteractionDecoder {
+    interaction_encoder,
+    query_encoder,
+    decoder
+});
+
+/// One decoding level's outputs (README 4.3's `dec.level{k}.*`).
+#[derive(Clone, Debug)]
+pub struct Level<B: Backend> {
+    /// `[B, N, M, T, 4]`: mu_x, mu_y (ego frame, current position included), log_sig_x, log_sig_y.
+    pub interactions: Tensor<B, 5>,
+    /// Mode logits `[B, N, M]`.
+    pub scores: Tensor<B, 3>,
+    /// CrossTransformer output `[B, N, M, d]`.
+    pub content: Tensor<B, 4>,
+    /// Level 0: the query `[B, N, M, d]`.
+    pub query: Option<Tensor<B, 4>>,
+    /// Levels >= 1: FutureEncoder output on the previous level `[B, N, M, d]`.
+    pub future_encoding: Option<Tensor<B, 4>>,
+    /// Levels >= 1: score-weighted mean over modes `[B, N, d]`.
+    pub futures_pooled: Option<Tensor<B, 3>>,
+    /// Levels >= 1: SelfTransformer output `[B, N, d]`.
+    pub interaction: Option<Tensor<B, 3>>,
+}
+
+#[derive(Clone, Debug)]
+pub struct GameFormerDecoder<B: Backend> {
+    pub initial_stage: InitialDecoder<B>,
+    pub interaction_stage: Vec<InteractionDecoder<B>>,
+    /// Shared by every interaction level (the official file stores it once per level, tied).
+    pub future_encoder: FutureEncoder<B>,
+    pub future_len: usize,
+}
+
+ptr_core::impl_module!(GameFormerDecoder {
+    initial_stage,
+    interaction_stage,
+    future_encoder
+});
+
+impl<B: Backend> GameFormerDecoder<B> {
+    pub fn new(cfg: &GameFormerConfig, device: &B::Device, rng: &mut StdRng) -> Self {
+        let w = Widths {
+            d: cfg.d_model,
+            heads: cfg.n_heads,
+            ffn: cfg.d_ffn,
+            dropout: cfg.dropout,
+        };
+        let future_encoder = FutureEncoder::new(cfg.d_model, device, rng);
+        GameFormerDecoder {
+            initial_stage: InitialDecoder {
+                multi_modal_query_embedding: EmbeddingConfig::new(cfg.modes, cfg.d_model)
+                    .init(device, rng),
+                agent_query_embedding: EmbeddingConfig::new(cfg.agents(), cfg.d_model)
+                    .init(device, rng),
+                query_encoder: CrossTransformer::new(w, device, rng),
+                predictor: GmmPredictor::new(w, cfg.future_len, device, rng),
+            },
+            interaction_stage: (0..cfg.levels)
+                .map(|_| InteractionDecoder {
+                    interaction_encoder: SelfTransformer::new(w, device, rng),
+                    query_encoder: CrossTransformer::new(w, device, rng),
+                    decoder: GmmPredictor::new(w, cfg.future_len, device, rng),
+                })
+                .collect(),
+            future_encoder,
+            future_len: cfg.future_len,
+        }
+    }
+
+    /// The GMM head's `[B*N, M, T*4]` as `[B, N, M, T, 4]` with the current (x, y) added to mu.
+    fn trajectories(&self, raw: Tensor<B, 3>, current: &Tensor<B, 3>) -> Tensor<B, 5> {
+        let [b, n, _] = current.dims();
+        let m = raw.dims()[1];
+        let t = self.future_len;
+        let xy = current.narrow(2, 0, 2);
+        let offset: Tensor<B, 5> =
+            Tensor::cat(&[xy.clone(), xy.zeros_like()], 2).reshape([b, n, 1, 1, 4]);
+        raw.reshape([b, n, m, t, 4]) + offset
+    }
+
+    /// Every level, 0..=levels.
+    pub fn forward(&self, enc: &Encoded<B>) -> Vec<Level<B>> {
+        let [b, n, k, d] = enc.encodings.dims();
+        let device = enc.encodings.device();
+        let cur = enc.current.narrow(1, 0, n);
+        let kv: Tensor<B, 3> = enc.encodings.reshape([b * n, k, d]);
+        let kv_mask: BoolTensor<B, 2> = enc.masks.reshape([b * n, k]);
+        let actor_mask: BoolTensor<B, 2> = enc.actor_mask.slice(&[0..b, 0..n]);
+
+        // Level 0.
+        let init = &self.initial_stage;
+        let m = init.multi_modal_query_embedding.weight.dims()[0];
+        let diag_idx =
+            IntTensor::from_vec((0..n).map(|i| (i * k + i) as i64).collect(), [n], &device);
+        let own: Tensor<B, 3> = enc
+            .encodings
+            .reshape([b, n * k, d])
+            .index_select(1, &diag_idx);
+        let modes: Tensor<B, 4> = init
+            .multi_modal_query_embedding
+            .weight
+            .val()
+            .reshape([1, 1, m, d]);
+        let agents: Tensor<B, 4> = init
+            .agent_query_embedding
+            .weight
+            .val()
+            .narrow(0, 0, n)
+            .reshape([1, n, 1, d]);
+        let query = own.reshape([b, n, 1, d]) + (modes + agents);
+        let content = init
+            .query_encoder
+            .forward(&query.reshape([b * n, m, d]), &kv, &kv_mask);
+        let (raw, scores) = init.predictor.forward(&content);
+        let mut levels = vec![Level {
+            interactions: self.trajectories(raw, &cur),
+            scores: scores.reshape([b, n, m]),
+            content: content.reshape([b, n, m, d]),
+            query: Some(query),
+            future_encoding: None,
+            futures_pooled: None,
+            interaction: None,
+        }];
+
+        // An agent does not attend to its own level-(k-1) future: token i of agent i's context.
+        let eye = BoolTensor::from_vec(
+            (0..n * n).map(|j| j / n == j % n).collect(),
+            [1, n, n],
+            &device,
+        );
+        let inter_mask: BoolTensor<B, 3> = actor_mask
+            .reshape([b, 1, n])
+            .expand([b, n, n])
+            .or(&eye.expand([b, n, n]));
+        let mask = BoolTensor::cat(&[inter_mask, enc.masks.clone()], 2).reshape([b * n, n + k]);
+
+        for stage in &self.interaction_stage {
+            let prev = levels.last().expect("level 0 exists");
+            let fut = self
+                .future_encoder
+                .forward(&prev.interactions.narrow(4, 0, 2), &cur);
+            let p: Tensor<B, 4> = prev.scores.softmax(2).reshape([b, n, m, 1]);
+            let pooled: Tensor<B, 3> = fut.mul(&p).mean_dim(2).reshape([b, n, d]);
+            let interaction = stage.interaction_encoder.forward(&pooled, &actor_mask);
+            let ctx = Tensor::cat(
+                &[
+                    interaction.reshape([b, 1, n, d]).expand([b, n, n, d]),
+                    enc.encodings.clone(),
+                ],
+                2,
+            )
+            .reshape([b * n, n + k, d]);
+            let q = prev.content.add(&fut).reshape([b * n, m, d]);
+            let content = stage.query_encoder.forward(&q, &ctx, &mask);
+            let (raw, scores) = stage.decoder.forward(&content);
+            levels.push(Level {
+                interactions: self.trajectories(raw, &cur),
+                scores: scores.reshape([b, n, m]),
+                content: content.reshape([b, n, m, d]),
+                query: None,
+                future_encoding: Some(fut),
+                futures_pooled: Some(pooled),
+                interaction: Some(interaction),
+            });
+        }
+        levels
+    }
+}

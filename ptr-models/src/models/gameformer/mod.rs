@@ -1,0 +1,120 @@
+//! GameFormer, the level-k game-theoretic planner (MCZhi/GameFormer open-loop variant;
+//! `reference/gameformer_dipp.md` section 4; DESIGN.md section 6), generic over the backend.
+//! [`GameFormerConfig::official`] is the official full model and loads the official weights
+//! strictly by their PyTorch names ([`official`]).
+//!
+//! - `config`: widths, levels, modes; `input`: the four input tensors from a tensor file;
+//! - `seq`: Sequential-indexed MLPs; `encoder`: agent LSTMs, lane / crosswalk encoders,
+//!   segmenting, the per-agent fusion encoder; `blocks`: Cross/SelfTransformer, GMM head,
+//!   FutureEncoder; `decoder`: level 0 and the interaction levels;
+//! - `official`: strict load of an official state_dict; `trace`: outputs under the fixture's
+//!   `enc.*` / `dec.*` names.
+
+pub mod blocks;
+pub mod config;
+pub mod decoder;
+pub mod encoder;
+pub mod input;
+pub mod loss;
+pub mod official;
+pub mod seq;
+pub mod trace;
+
+pub use config::{GameFormerConfig, GameFormerConfigError};
+pub use decoder::{GameFormerDecoder, Level};
+pub use encoder::{Encoded, GameFormerEncoder};
+pub use input::{GameFormerInput, GameFormerInputError};
+
+use ptr_core::prelude::*;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+/// Inputs that do not fit the model (checked before the forward pass).
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GameFormerShapeError {
+    #[error("GameFormer: {what} is {got}, the model needs {want}")]
+    Mismatch {
+        what: &'static str,
+        got: usize,
+        want: usize,
+    },
+}
+
+/// The model: `encoder.*` and `decoder.*` as in the official state_dict.
+#[derive(Clone, Debug)]
+pub struct GameFormer<B: Backend> {
+    pub encoder: GameFormerEncoder<B>,
+    pub decoder: GameFormerDecoder<B>,
+    pub config: GameFormerConfig,
+}
+
+ptr_core::impl_module!(GameFormer { encoder, decoder });
+
+/// The encoder's tensors and every level (0..=levels) of the decoder.
+#[derive(Clone, Debug)]
+pub struct GameFormerOutput<B: Backend> {
+    pub encoded: Encoded<B>,
+    pub levels: Vec<Level<B>>,
+}
+
+impl GameFormerConfig {
+    /// The model with freshly drawn weights (seeded; PyTorch's default init per layer).
+    pub fn init<B: Backend>(
+        &self,
+        device: &B::Device,
+        seed: u64,
+    ) -> Result<GameFormer<B>, GameFormerConfigError> {
+        self.validate()?;
+        let mut rng = StdRng::seed_from_u64(seed);
+        Ok(GameFormer {
+            encoder: GameFormerEncoder::new(self, device, &mut rng),
+            decoder: GameFormerDecoder::new(self, device, &mut rng),
+            config: self.clone(),
+        })
+    }
+}
+
+impl<B: Backend> GameFormer<B> {
+    /// Checks the input's agents, points and future length against the config.
+    pub fn check_input(&self, input: &GameFormerInput<B>) -> Result<(), GameFormerShapeError> {
+        let c = &self.config;
+        let bad = |what, got, want| Err(GameFormerShapeError::Mismatch { what, got, want });
+        let agents = input.neighbors.dims()[1] + 1;
+        if agents != c.agents() {
+            return bad(
+                "the number of agents (ego + neighbours)",
+                agents,
+                c.agents(),
+            );
+        }
+        let lane_points = input.map_lanes.dims()[3];
+        if lane_points != c.map_points {
+            return bad("the number of points per lane", lane_points, c.map_points);
+        }
+        let cw_points = input.map_crosswalks.dims()[3];
+        if !cw_points.is_multiple_of(c.segment) || cw_points == 0 {
+            return bad(
+                "the number of points per crosswalk (a multiple of the segment)",
+                cw_points,
+                c.segment,
+            );
+        }
+        Ok(())
+    }
+
+    /// Encoder and every decoder level; `check_input` first (a mismatch is an error).
+    pub fn try_forward(
+        &self,
+        input: &GameFormerInput<B>,
+    ) -> Result<GameFormerOutput<B>, GameFormerShapeError> {
+        self.check_input(input)?;
+        Ok(self.forward(input))
+    }
+
+    /// Encoder and every decoder level (inputs assumed checked).
+    pub fn forward(&self, input: &GameFormerInput<B>) -> GameFormerOutput<B> {
+        let encoded = self.encoder.forward(input);
+        let levels = self.decoder.forward(&encoded);
+        GameFormerOutput { encoded, levels }
+    }
+}

@@ -1,0 +1,227 @@
+//! Eval-mode forward of the official GameFormer (`GameFormerConfig::official()`, weights
+//! `gf_seed0` loaded strictly by their PyTorch names) on the fixture's own `input.*` (scenario
+//! 637f20cafde22ff8, B = 7) against every `enc.*` and `dec.*` tensor of the official code
+//! (`shared/data/gameformer/README.md` sections 4.2, 4.3 and 7), on the CPU backend.
+//!
+//! Tolerances: README section 7 gives per tensor the official code's own float32 noise (max
+//! |f32 - f64|) and a suggested atol of 4 to 15 times it (larger where the lane features of up to
+//! ~100 m pass unnormalised layers, and for `future_encoding`, whose clamped atan2 heading on the
+//! nearly stationary untrained trajectories amplifies rounding). An independent float32
+//! implementation has noise of the same size from other summation orders, so we use those atol
+//! values (`gf_support::NOISE`). `enc.masks` must be equal. The mode-specific part of every level
+//! (trajectories and scores minus their mean over the 6 modes, README 6: the modes collapse to
+//! 1e-4 m at level 4) is compared on its own with atol 1e-5 / 3e-6.
+//!
+//! Largest deviations seen (CPU backend, f32), max |ours - official| (times the README noise):
+//! - `enc.ego_lstm_out` 6.7e-8 (0.8), `enc.actor_lstm_out` 1.6e-7 (1.3), `enc.encoded_actors`
+//!   2.4e-7 (1.4); `enc.lane_points.b0a0` 1.2e-5 (1.8), `enc.lanes_segmented` 1.4e-5 (1.8);
+//!   crosswalks 0 (bit-equal); `enc.fusion_layer0_out` 3.8e-6 (1.6), `enc.encodings` 2.9e-6
+//!   (1.4); `enc.masks` equal;
+//! - `dec.level0.query` 1.9e-6 (1.5); `content` <= 4.8e-6 (2.1); `interactions` <= 1.9e-6 (1.3),
+//!   minus the mode mean <= 2.5e-6 (1.8); `scores` <= 8.7e-7 (2.0), mode-centred <= 5.6e-7 (1.3);
+//!   `future_encoding` <= 6.3e-5 (2.7 at level 1); `futures_pooled` <= 3.0e-6 (3.3);
+//!   `interaction` <= 8.2e-6 (2.9).
+//! So every tensor is within 3.3 times the official code's own f32 noise, and at least 3.4 times
+//! inside its tolerance (the closest: the level-4 scores, 3.4 times).
+//!
+//! The comparison can fail: `perturbed_weight_fails` adds 1e-4 to the ego LSTM's first input
+//! weights and 1e-3 to the level-4 trajectory-head bias and checks that the ego LSTM output (seen
+//! 500 x its tolerance), the encodings (21 x) and the level-4 trajectories leave their tolerances
+//! by more than 5 times.
+
+mod gf_support;
+
+use std::path::Path;
+
+use ptr_backend_cpu::CpuBackend;
+use ptr_core::record::{read_safetensors, HostData, HostTensor, TensorFile};
+use ptr_models::models::gameformer::official::{load_official_state_dict, map_official};
+use ptr_models::models::gameformer::trace::official_outputs;
+use ptr_models::models::gameformer::{GameFormerConfig, GameFormerInput};
+
+use gf_support as g;
+
+type Cpu = CpuBackend<f32>;
+
+fn run(
+    m: &ptr_models::models::gameformer::GameFormer<Cpu>,
+    f: &TensorFile,
+) -> std::collections::BTreeMap<String, HostTensor> {
+    let out = m.try_forward(&g::input::<Cpu>(f)).expect("fixture fits");
+    official_outputs(&out)
+}
+
+#[test]
+fn cpu_forward_matches_official() {
+    let Some((w, f)) = g::fixtures() else { return };
+    let m = g::official_model::<Cpu>(&w);
+    let got = run(&m, &f);
+    let names = g::compared_names(&f);
+    assert_eq!(names.len(), 38, "enc.* and dec.* tensors of the fixture");
+    for name in &names {
+        let want = f.get(name).unwrap();
+        let ours = got
+            .get(name)
+            .unwrap_or_else(|| panic!("our trace lacks `{name}`"));
+        if name == "enc.masks" {
+            assert_eq!(ours.shape, want.shape, "enc.masks: shape");
+            assert_eq!(ours.to_f64(), want.to_f64(), "enc.masks differ");
+            eprintln!("enc.masks: equal");
+            continue;
+        }
+        let (noise, tol) = g::noise_of(name);
+        g::assert_within(name, ours, want, noise, tol);
+    }
+    for k in 0..=4 {
+        for (what, (noise, tol)) in [("interactions", g::CENTERED), ("scores", (4.3e-7, 3e-6))] {
+            let name = format!("dec.level{k}.{what}");
+            g::assert_within(
+                &format!("{name} minus mode mean"),
+                &g::mode_centred(&got[&name]),
+                &g::mode_centred(f.get(&name).unwrap()),
+                noise,
+                tol,
+            );
+        }
+    }
+}
+
+/// Adds `delta` to every value of state_dict tensor `key`.
+fn perturb(sd: &mut TensorFile, key: &str, delta: f32) {
+    let t = sd
+        .tensors
+        .get_mut(key)
+        .unwrap_or_else(|| panic!("no `{key}`"));
+    let HostData::F32(v) = &mut t.data else {
+        panic!("{key} is not F32")
+    };
+    for x in v.iter_mut() {
+        *x += delta;
+    }
+}
+
+/// The comparison can fail: 1e-4 added to the ego LSTM's `weight_ih_l0` must push the ego LSTM
+/// output and the encodings outside their tolerances, and 1e-3 added to the last level's
+/// trajectory-head bias the level-4 trajectories (the encoder perturbation alone moves them by
+/// only 8.6e-6: the collapsed decoder damps it).
+#[test]
+fn perturbed_weight_fails() {
+    let Some((w, f)) = g::fixtures() else { return };
+    let mut sd = read_safetensors(&w).unwrap();
+    perturb(&mut sd, "encoder.ego_encoder.motion.weight_ih_l0", 1e-4);
+    perturb(
+        &mut sd,
+        "decoder.interaction_stage.3.decoder.gaussian.3.bias",
+        1e-3,
+    );
+    let m = g::model_from_tensors::<Cpu>(sd.tensors);
+    let got = run(&m, &f);
+    for name in [
+        "enc.ego_lstm_out",
+        "enc.encodings",
+        "dec.level4.interactions",
+    ] {
+        let (_, tol) = g::noise_of(name);
+        let (dev, _) = g::max_dev(name, &got[name], f.get(name).unwrap());
+        eprintln!("{name} perturbed: {dev:.3e} = {:.1} x tolerance", dev / tol);
+        assert!(dev > 5.0 * tol, "{name}: the perturbation must show");
+    }
+}
+
+/// A missing, mis-shaped or extra tensor, an untied FutureEncoder copy or a wrong index buffer is
+/// an error naming the tensor.
+#[test]
+fn strict_load_names_bad_tensors() {
+    let Some((w, _)) = g::fixtures() else { return };
+    let sd = read_safetensors(&w).unwrap();
+    let load = |edit: &dyn Fn(&mut std::collections::BTreeMap<String, HostTensor>)| {
+        let mut t = sd.tensors.clone();
+        edit(&mut t);
+        let mut m = GameFormerConfig::official()
+            .init::<Cpu>(&Default::default(), 1)
+            .unwrap();
+        let src = Path::new("edited.safetensors");
+        match map_official(t, 11, 6, src) {
+            Err(e) => e.to_string(),
+            Ok(mapped) => match ptr_core::record::load_tensors(
+                &mut m,
+                &mapped,
+                ptr_core::record::LoadOptions::strict(),
+                src,
+            ) {
+                Err(e) => e.to_string(),
+                Ok(r) => panic!("the edited state_dict loaded: {r}"),
+            },
+        }
+    };
+    let lane = "encoder.lane_encoder.self_line.weight";
+    let e = load(&|t| {
+        t.remove(lane);
+    });
+    assert!(e.contains(lane) && e.contains("missing"), "{e}");
+    let e = load(&|t| {
+        t.insert(lane.into(), HostTensor::f32(vec![3, 128], vec![0.0; 384]));
+    });
+    assert!(e.contains(lane), "{e}");
+    let extra = "encoder.lane_encoder.extra.weight";
+    let e = load(&|t| {
+        t.insert(extra.into(), HostTensor::f32(vec![1], vec![0.0]));
+    });
+    assert!(e.contains(extra), "{e}");
+    let tied = "decoder.interaction_stage.2.future_encoder.mlp.0.bias";
+    let e = load(&|t| {
+        let x = t.get_mut(tied).unwrap();
+        if let HostData::F32(v) = &mut x.data {
+            v[0] += 1.0;
+        }
+    });
+    assert!(e.contains(tied), "{e}");
+    let buf = "decoder.initial_stage.agent";
+    let e = load(&|t| {
+        t.insert(
+            buf.into(),
+            HostTensor {
+                shape: vec![11],
+                data: HostData::I64(vec![0; 11]),
+            },
+        );
+    });
+    assert!(e.contains(buf), "{e}");
+    // And the real file loads (every other test relies on it).
+    let mut m = GameFormerConfig::official()
+        .init::<Cpu>(&Default::default(), 1)
+        .unwrap();
+    let r = load_official_state_dict(&mut m, &w).unwrap();
+    assert!(r.is_clean(), "{r}");
+    assert_eq!(
+        r.loaded,
+        287 - 2 - 3 * 5,
+        "tensors taken (tied copies and buffers not)"
+    );
+}
+
+/// Bad inputs are errors naming the tensor.
+#[test]
+fn bad_inputs_name_the_tensor() {
+    let Some((_, f)) = g::fixtures() else { return };
+    let dev = Default::default();
+    let src = Path::new("in.safetensors");
+    let mut no_lanes = f.clone();
+    no_lanes.tensors.remove("input.map_lanes");
+    let e = GameFormerInput::<Cpu>::from_tensors(&no_lanes, src, &dev).unwrap_err();
+    assert!(e.to_string().contains("input.map_lanes"), "{e}");
+    let mut bad = f.clone();
+    bad.tensors.insert(
+        "input.map_crosswalks".into(),
+        HostTensor::f32(vec![7, 11, 4, 100, 2], vec![0.0; 7 * 11 * 400 * 2]),
+    );
+    let e = GameFormerInput::<Cpu>::from_tensors(&bad, src, &dev).unwrap_err();
+    assert!(e.to_string().contains("input.map_crosswalks"), "{e}");
+    let mut ty = f.clone();
+    let nb = ty.tensors.get_mut("input.neighbors").unwrap();
+    if let HostData::F32(v) = &mut nb.data {
+        v[8] = 4.0;
+    }
+    let e = GameFormerInput::<Cpu>::from_tensors(&ty, src, &dev).unwrap_err();
+    assert!(e.to_string().contains("input.neighbors"), "{e}");
+}
