@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use clap::Parser;
 use ptr_examples::cli::train_args::TrainArgs;
-use ptr_examples::cli::train_run::{train_model, FeatureSets, TrainBackend as B};
+use ptr_examples::cli::train_run::{train_model, FeatureSets, TrainBackend as B, TrainJob};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::table::{behaviour_table, comparison_table};
 use ptr_models::train::mtr::{behaviour_reports, headline_metrics};
@@ -43,7 +43,16 @@ fn main() -> Result<(), Box<dyn Error>> {
     let schedule = a.apply_commands(&mut cfg)?;
     let feats = FeatureSets::for_model(&cfg, &recipe.sample_config(), schedule);
     let (resume, out) = (a.resume.as_deref(), &a.out);
-    let r = train_model::<B>(&cfg, &recipe, seed, &feats, &train, &val, out, resume)?;
+    let job = TrainJob {
+        cfg: &cfg,
+        recipe: &recipe,
+        seed,
+        feats: &feats,
+        out,
+        resume,
+        progress: true,
+    };
+    let r = train_model::<B>(&job, &train, &val)?;
     eprintln!("{}", r.summary);
     let (model, eval_sample) = (&r.model, &feats.unknown);
     let t1 = Instant::now();

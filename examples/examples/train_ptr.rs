@@ -17,7 +17,9 @@ use std::error::Error;
 
 use clap::Parser;
 use ptr_examples::cli::train_args::TrainArgs;
-use ptr_examples::cli::train_run::{evaluate_model, train_model, FeatureSets, TrainBackend as B};
+use ptr_examples::cli::train_run::{
+    evaluate_model, train_model, FeatureSets, TrainBackend as B, TrainJob,
+};
 use ptr_models::metrics::baselines::Baseline;
 use ptr_models::metrics::table::behaviour_table;
 use ptr_models::models::ptr::ptr_config;
@@ -50,16 +52,16 @@ fn main() -> Result<(), Box<dyn Error>> {
         let feats = FeatureSets::for_model(cfg, &base, schedule.clone());
         let out = a.out.join(name);
         let resume = a.resume.as_ref().map(|d| d.join(name));
-        let r = train_model::<B>(
+        let job = TrainJob {
             cfg,
-            &recipe,
+            recipe: &recipe,
             seed,
-            &feats,
-            train,
-            val,
-            &out,
-            resume.as_deref(),
-        )?;
+            feats: &feats,
+            out: &out,
+            resume: resume.as_deref(),
+            progress: true,
+        };
+        let r = train_model::<B>(&job, train, val)?;
         eprintln!("{name}: {}", r.summary);
         let report = evaluate_model(&r.model, val, &feats)?;
         if a.breakdown {

@@ -65,23 +65,37 @@ impl FeatureSets {
 pub struct TrainedRun<B: AutodiffBackend> {
     pub model: Mtr<B>,
     pub skipped_train_scenes: u64,
+    /// Optimizer steps the model has taken (over every session of the run).
+    pub steps: u64,
+    /// Seconds this session trained (a resumed run counts only its own part).
+    pub train_seconds: f64,
     pub summary: String,
 }
 
-/// Trains `cfg` on `train` (recipe, seed) under `out` (checkpoints, `train.jsonl`, the run's
-/// intention points), resuming from `resume` when given; evaluates on up to `recipe.eval_scenes`
-/// of `val` every `recipe.eval_every` epochs with every command Unknown.
-#[allow(clippy::too_many_arguments)]
+/// One training run: the model config, the recipe and seed, the feature sets, where the run lives
+/// (checkpoints, `train.jsonl`, the run's intention points) and where to resume from.
+pub struct TrainJob<'a> {
+    pub cfg: &'a MtrConfig,
+    pub recipe: &'a Recipe,
+    pub seed: u64,
+    pub feats: &'a FeatureSets,
+    pub out: &'a Path,
+    pub resume: Option<&'a Path>,
+    /// The trainer's own progress bar / lines (off when a caller shows its own progress).
+    pub progress: bool,
+}
+
+/// Trains `job.cfg` on `train` under `job.out`, resuming from `job.resume` when given; evaluates
+/// on up to `recipe.eval_scenes` of `val` every `recipe.eval_every` epochs with every command
+/// Unknown.
 pub fn train_model<B: AutodiffBackend>(
-    cfg: &MtrConfig,
-    recipe: &Recipe,
-    seed: u64,
-    feats: &FeatureSets,
+    job: &TrainJob<'_>,
     train: &[Scenario],
     val: &[Scenario],
-    out: &Path,
-    resume: Option<&Path>,
 ) -> Result<TrainedRun<B>, Box<dyn Error>> {
+    let (cfg, recipe, seed, feats, out, resume) = (
+        job.cfg, job.recipe, job.seed, job.feats, job.out, job.resume,
+    );
     std::fs::create_dir_all(out)?;
     let k = cfg.decoder.num_intention_points;
     let ip = out.join("intention_points.json");
@@ -90,7 +104,8 @@ pub fn train_model<B: AutodiffBackend>(
     let model: Mtr<B> = cfg.try_init(table, &device, seed)?;
     let (name, params, r) = (&cfg.name, model.num_params(), &recipe.name);
     eprintln!("`{name}`: {params} parameters, recipe `{r}`");
-    let tcfg = recipe.trainer_config(seed, Some(out.to_path_buf()), recipe.mtr_lr_groups(cfg));
+    let mut tcfg = recipe.trainer_config(seed, Some(out.to_path_buf()), recipe.mtr_lr_groups(cfg));
+    tcfg.progress = job.progress;
     if !tcfg.lr_multipliers.is_empty() {
         let g = LrGroups::<B>::snapshot(&tcfg.lr_multipliers, &model);
         eprintln!("lr groups: {:?}", g.paths());
@@ -111,9 +126,12 @@ pub fn train_model<B: AutodiffBackend>(
         Ok(evaluate_mtr(m, &eval_set, &feats.unknown, 8)?.logged_metrics())
     })?;
     let scenes = trainer.state.scenes_seen - scenes0;
-    let summary = trainer.summary(scenes, t0.elapsed().as_secs_f64());
+    let train_seconds = t0.elapsed().as_secs_f64();
+    let summary = trainer.summary(scenes, train_seconds);
     Ok(TrainedRun {
         skipped_train_scenes: trainer.state.skipped_scenes,
+        steps: trainer.state.step,
+        train_seconds,
         model: trainer.model,
         summary,
     })

@@ -2,6 +2,7 @@
 //! output schema and one value per command checked against an expectation computed here. One test
 //! binary for all of them (each binary links the whole model stack once).
 
+mod ablate;
 mod cluster;
 mod gameformer_features;
 mod info;

@@ -10,8 +10,11 @@
 //! - `data`: the run's scenes (shards or a cached synthetic world) and the held-out split;
 //! - `intention`: the run's intention points, fitted, saved and loaded;
 //! - `mtr`, `mtr_eval`, `mtr_diagnostics`: MTR's training step and loader, prediction and WOMD
-//!   evaluation, and the picture and probe of a trained model.
+//!   evaluation, and the picture and probe of a trained model;
+//! - `planning_eval`, `command_plans`: open-loop planning evaluation and the plans under each command;
+//! - `ablation`: the paper's ablation tables (rows, statistics over seeds, chart).
 
+pub mod ablation;
 pub mod checkpoint;
 pub mod command_plans;
 pub mod context;
