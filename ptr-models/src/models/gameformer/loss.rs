@@ -62,6 +62,18 @@ fn x_valid<B: Backend>(gt: &Tensor<B, 4>) -> Tensor<B, 3> {
     x.equal_elem(0.0).not().float()
 }
 
+/// The mean of every element, summed one dim at a time (each over at most ~100 terms): a flat f32
+/// sum over the 38,500 NLL terms of up to ~1e4 each would drift by ~1e-6 relative, more than the
+/// official loss's own f32 noise (README 7: <= 4.7e-7 absolute on values of ~12).
+fn mean_all<B: Backend, const D: usize>(x: &Tensor<B, D>) -> Tensor<B, 1> {
+    let n = x.numel();
+    let mut s = x.clone();
+    for d in (0..D).rev() {
+        s = s.sum_dim(d);
+    }
+    s.reshape([1]).div_scalar(n as f64)
+}
+
 /// `||a - b||` over a last dim of 2.
 fn norm2<B: Backend, const D: usize>(d: &Tensor<B, D>) -> Tensor<B, D> {
     d.square().sum_dim(D - 1).sqrt()
@@ -136,7 +148,7 @@ pub fn imitation_loss<B: Backend>(
         .add(&z.square().sum_dim(3).mul_scalar(0.5))
         .reshape([b, n, t]);
     let ego = nll.narrow(1, 0, 1);
-    let mut loss = nll.mean().add(&ego.mean());
+    let mut loss = mean_all(&nll).add(&mean_all(&ego));
     // Label-smoothed cross-entropy toward m* for every agent row, mean over (B, N).
     let logp = scores.log_softmax(2);
     let eps = label_smoothing;
@@ -149,7 +161,7 @@ pub fn imitation_loss<B: Backend>(
         })
         .collect();
     let q = Tensor::from_vec(target, [b, n, m], &device);
-    let ce = logp.mul(&q).sum_dim(2).neg().mean();
+    let ce = mean_all(&logp.mul(&q).sum_dim(2).neg());
     loss = loss.add(&ce);
     (loss, mu)
 }
@@ -189,7 +201,7 @@ pub fn interaction_loss<B: Backend>(
         .collect();
     let d_ego = d_ego.mask_fill(&far(ego_mask, [b, m, r, t]), 1000.0);
     let min_ego: Tensor<B, 3> = d_ego.min_dim(2).reshape([b, m, t]);
-    let pf_ego = potential(&min_ego.reshape([b, m * t])).sum_dim(1).mean();
+    let pf_ego = mean_all(&potential(&min_ego).sum_dim(2).sum_dim(1));
     // Each neighbour mode against the other valid neighbours' previous modes.
     let nbr: Tensor<B, 5> = p.narrow(1, 1, n - 1).reshape([b, r, 1, t, 2]);
     let d_nb: Tensor<B, 4> = norm2(&nbr.sub(&lp)).reshape([b, r, r, t]);
@@ -206,18 +218,26 @@ pub fn interaction_loss<B: Backend>(
         .collect();
     let d_nb = d_nb.mask_fill(&far(nb_mask, [b, r, r, t]), 1000.0);
     let min_nb: Tensor<B, 3> = d_nb.min_dim(2).reshape([b, r, t]);
-    let pf_nb = potential(&min_nb)
-        .sum_dim(2)
-        .reshape([b, r])
-        .mean_dim(1)
-        .mean();
+    let pf_nb = mean_all(&potential(&min_nb).sum_dim(2).mean_dim(1));
     pf_ego.add(&pf_nb)
 }
 
-/// `level_k_loss` over every level, with `gt [B, N, T, >= 2]` (row 0 the ego). `forced[k]`, when
-/// given, replaces level k's m* (README 6).
+/// `level_k_loss` over every decoded level, with `gt [B, N, T, >= 2]` (row 0 the ego).
+/// `forced[k]`, when given, replaces level k's m* (README 6).
 pub fn level_k_loss<B: Backend>(
     levels: &[Level<B>],
+    gt: &Tensor<B, 4>,
+    forced: Option<&[Vec<usize>]>,
+) -> LevelKLoss<B> {
+    let trajs: Vec<Tensor<B, 5>> = levels.iter().map(|l| l.interactions.clone()).collect();
+    let scores: Vec<Tensor<B, 3>> = levels.iter().map(|l| l.scores.clone()).collect();
+    level_k_loss_of(&trajs, &scores, gt, forced)
+}
+
+/// [`level_k_loss`] from each level's trajectories `[B, N, M, T, 4]` and scores `[B, N, M]`.
+pub fn level_k_loss_of<B: Backend>(
+    trajs: &[Tensor<B, 5>],
+    scores: &[Tensor<B, 3>],
     gt: &Tensor<B, 4>,
     forced: Option<&[Vec<usize>]>,
 ) -> LevelKLoss<B> {
@@ -226,10 +246,9 @@ pub fn level_k_loss<B: Backend>(
     let first: Vec<f64> = valid_x.narrow(2, 0, 1).reshape([b * (n - 1)]).to_vec_f64();
     let valid: Vec<bool> = first.iter().map(|&v| v > 0.5).collect();
     let vmask: Tensor<B, 5> = valid_x.reshape([b, n - 1, 1, t, 1]);
-    let mut out = Vec::with_capacity(levels.len());
+    let mut out = Vec::with_capacity(trajs.len());
     let mut total: Option<Tensor<B, 1>> = None;
-    for (k, l) in levels.iter().enumerate() {
-        let traj = &l.interactions;
+    for (k, (traj, score)) in trajs.iter().zip(scores).enumerate() {
         let masked = Tensor::cat(
             &[traj.narrow(1, 0, 1), traj.narrow(1, 1, n - 1).mul(&vmask)],
             1,
@@ -238,8 +257,8 @@ pub fn level_k_loss<B: Backend>(
         if let Some(f) = forced.and_then(|f| f.get(k)) {
             best = f.clone();
         }
-        let (il, best_mu) = imitation_loss(&masked, &l.scores, gt, &best, 0.2);
-        let inter = (k >= 1).then(|| interaction_loss(traj, &levels[k - 1].interactions, &valid));
+        let (il, best_mu) = imitation_loss(&masked, score, gt, &best, 0.2);
+        let inter = (k >= 1).then(|| interaction_loss(traj, &trajs[k - 1], &valid));
         let term = match &inter {
             Some(i) => il.add(&i.mul_scalar(0.1)),
             None => il.clone(),
