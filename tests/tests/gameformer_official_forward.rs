@@ -21,6 +21,7 @@
 //!   minus the mode mean <= 2.5e-6 (1.8); `scores` <= 8.7e-7 (2.0), mode-centred <= 5.6e-7 (1.3);
 //!   `future_encoding` <= 6.3e-5 (2.7 at level 1); `futures_pooled` <= 3.0e-6 (3.3);
 //!   `interaction` <= 8.2e-6 (2.9).
+//!
 //! So every tensor is within 3.3 times the official code's own f32 noise, and at least 3.4 times
 //! inside its tolerance (the closest: the level-4 scores, 3.4 times).
 //!

@@ -322,3 +322,102 @@ fn training_pass_gradients_match_official() {
         1e-5,
     );
 }
+
+/// The open-loop test metrics (README 4.5) of our level-4 outputs, sample by sample, against
+/// `test.*`. README 6/7: the argmax modes are near-ties (42 of 77 agents within 1e-6), so the
+/// indices must agree only where the stored top-1/top-2 gap is above 1e-5 (over 10 times our
+/// largest level-4 score deviation, 8.7e-7), and the selected trajectories are compared with atol
+/// 2e-4 m (above the level-4 mode spread): `test.plan` xy, `test.predictions`, `test.plan_error`;
+/// the plan heading with atol 1e-3 where our ego mode is the stored one; `pred_ADE` / `pred_FDE`
+/// with 1e-4; collision and miss exactly (README 6: their nearest margins are 2.8e-4 m and 3.6 m).
+///
+/// Seen: 69 of 77 argmax modes equal (the 8 others are near-ties); max deviations plan xy 9.5e-7,
+/// heading 1.9e-4, predictions 1.6e-5, plan error 9.7e-7, prediction ADE/FDE 5.1e-7; collision
+/// (1 in every sample) and miss (0) equal.
+#[test]
+fn open_loop_test_metrics_match_official() {
+    use ptr_models::models::gameformer::open_loop::{open_loop_metrics, Dims};
+    let Some((w, f)) = g::fixtures() else { return };
+    let m = g::official_model::<Cpu>(&w);
+    let out = m.try_forward(&g::input::<Cpu>(&f)).expect("fixture fits");
+    let last = out.levels.last().unwrap();
+    let [b, n, modes, t, _] = last.interactions.dims();
+    let traj = last.interactions.to_vec_f64();
+    let scores = last.scores.to_vec_f64();
+    let ego = f.get("input.ego").unwrap();
+    let hist = ego.shape[1];
+    let (ego, nbs, gt) = (
+        ego.to_f64(),
+        f.get("input.neighbors").unwrap().to_f64(),
+        f.get("input.gt_future_states").unwrap().to_f64(),
+    );
+    let want = |k: &str| f.get(&format!("test.{k}")).unwrap().to_f64();
+    let (w_mode, w_gap, w_plan, w_pred) = (
+        want("best_mode"),
+        want("best_mode_gap"),
+        want("plan"),
+        want("predictions"),
+    );
+    let (w_col, w_miss, w_pe) = (want("collision"), want("miss"), want("plan_error"));
+    let (w_ade, w_fde) = (want("pred_ADE"), want("pred_FDE"));
+    let dims = Dims { n, modes, t, hist };
+    let (mut d_xy, mut d_h, mut d_pred, mut d_pe, mut d_ade) = (0f64, 0f64, 0f64, 0f64, 0f64);
+    let mut same_modes = 0;
+    for s in 0..b {
+        let per = |v: &[f64], k: usize| v[s * k..(s + 1) * k].to_vec();
+        let r = open_loop_metrics(
+            &per(&traj, n * modes * t * 4),
+            &per(&scores, n * modes),
+            &per(&ego, hist * 9),
+            &per(&nbs, (n - 1) * hist * 9),
+            &per(&gt, n * t * 5),
+            dims,
+        );
+        for i in 0..n {
+            let (stored, gap) = (w_mode[s * n + i] as usize, w_gap[s * n + i]);
+            if r.best_mode[i] == stored {
+                same_modes += 1;
+            } else {
+                assert!(
+                    gap <= 1e-5,
+                    "sample {s} agent {i}: mode {} vs stored {stored} (gap {gap:.2e})",
+                    r.best_mode[i]
+                );
+            }
+        }
+        let ego_same = r.best_mode[0] == w_mode[s * n] as usize;
+        for (k, p) in r.plan.iter().enumerate() {
+            let at = (s * t + k) * 3;
+            d_xy = d_xy
+                .max((p[0] - w_plan[at]).abs())
+                .max((p[1] - w_plan[at + 1]).abs());
+            if ego_same {
+                d_h = d_h.max((p[2] - w_plan[at + 2]).abs());
+            }
+            d_pe = d_pe.max((r.plan_error[k] - w_pe[s * t + k]).abs());
+        }
+        for (i, pred) in r.predictions.iter().enumerate() {
+            for (k, q) in pred.iter().enumerate() {
+                let at = ((s * (n - 1) + i) * t + k) * 2;
+                d_pred = d_pred
+                    .max((q[0] - w_pred[at]).abs())
+                    .max((q[1] - w_pred[at + 1]).abs());
+            }
+        }
+        d_ade = d_ade
+            .max((r.pred_ade - w_ade[s]).abs())
+            .max((r.pred_fde - w_fde[s]).abs());
+        assert_eq!(r.collision, w_col[s] > 0.5, "sample {s}: collision");
+        assert_eq!(r.miss, w_miss[s] > 0.5, "sample {s}: miss");
+    }
+    eprintln!(
+        "test.*: {same_modes} of {} argmax modes equal the stored ones; max |dev| plan xy {d_xy:.2e}, heading {d_h:.2e}, predictions {d_pred:.2e}, plan_error {d_pe:.2e}, pred ADE/FDE {d_ade:.2e}; collision and miss equal",
+        b * n
+    );
+    assert!(
+        d_xy <= 2e-4 && d_pred <= 2e-4 && d_pe <= 2e-4,
+        "selected trajectories"
+    );
+    assert!(d_h <= 1e-3, "plan heading {d_h:.2e}");
+    assert!(d_ade <= 1e-4, "pred ADE/FDE {d_ade:.2e}");
+}

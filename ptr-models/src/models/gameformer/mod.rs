@@ -8,7 +8,9 @@
 //!   segmenting, the per-agent fusion encoder; `blocks`: Cross/SelfTransformer, GMM head,
 //!   FutureEncoder; `decoder`: level 0 and the interaction levels;
 //! - `official`: strict load of an official state_dict; `trace`: outputs under the fixture's
-//!   `enc.*` / `dec.*` names.
+//!   `enc.*` / `dec.*` names;
+//! - `loss`: the official `level_k_loss` and `motion_metrics`; `open_loop`: the open-loop test
+//!   metrics of one sample (plan, collision, miss, planning error, prediction ADE/FDE).
 
 pub mod blocks;
 pub mod config;
@@ -17,6 +19,7 @@ pub mod encoder;
 pub mod input;
 pub mod loss;
 pub mod official;
+pub mod open_loop;
 pub mod seq;
 pub mod trace;
 
