@@ -35,6 +35,7 @@ mod gf_support;
 use std::path::Path;
 
 use ptr_backend_cpu::CpuBackend;
+use ptr_core::nn::Module;
 use ptr_core::record::{read_safetensors, HostData, HostTensor, TensorFile};
 use ptr_models::models::gameformer::official::{load_official_state_dict, map_official};
 use ptr_models::models::gameformer::trace::official_outputs;
@@ -225,4 +226,99 @@ fn bad_inputs_name_the_tensor() {
     }
     let e = GameFormerInput::<Cpu>::from_tensors(&ty, src, &dev).unwrap_err();
     assert!(e.to_string().contains("input.neighbors"), "{e}");
+}
+
+/// A small synthetic input: `b` samples, `n` agents, 2 lanes of 20 points, 1 crosswalk of 20.
+fn synthetic_input(b: usize, n: usize, t: usize) -> GameFormerInput<Cpu> {
+    use ptr_core::prelude::Tensor;
+    let dev = Default::default();
+    let mut ego = vec![0f32; b * t * 9];
+    let mut nb = vec![0f32; b * (n - 1) * t * 9];
+    for (k, row) in ego
+        .chunks_exact_mut(9)
+        .chain(nb.chunks_exact_mut(9))
+        .enumerate()
+    {
+        let s = k as f32;
+        row[..8].copy_from_slice(&[0.3 * s, 0.1 * s, 0.01 * s, 3.0, 0.2, 4.5, 1.9, 1.5]);
+    }
+    for (k, row) in nb.chunks_exact_mut(9).enumerate() {
+        row[8] = (1 + (k / t) % 3) as f32;
+    }
+    let (nl, nc, p) = (2, 1, 20);
+    let mut lanes = vec![0f32; b * n * nl * p * 16];
+    for (k, row) in lanes.chunks_exact_mut(16).enumerate() {
+        let s = k as f32;
+        row[..10].copy_from_slice(&[
+            1.0 + s,
+            0.5,
+            0.1,
+            1.0 + s,
+            2.0,
+            0.1,
+            1.0 + s,
+            -1.5,
+            0.1,
+            13.4,
+        ]);
+        row[10..].copy_from_slice(&[2.0, 6.0, 9.0, 3.0, 1.0, (k % 2) as f32]);
+    }
+    let cws: Vec<f32> = (0..b * n * nc * p * 3)
+        .map(|k| 1.0 + 0.1 * k as f32)
+        .collect();
+    GameFormerInput {
+        ego: Tensor::from_vec(ego, [b, t, 9], &dev),
+        neighbors: Tensor::from_vec(nb, [b, n - 1, t, 9], &dev),
+        map_lanes: Tensor::from_vec(lanes, [b, n, nl, p, 16], &dev),
+        map_crosswalks: Tensor::from_vec(cws, [b, n, nc, p, 3], &dev),
+    }
+}
+
+/// Checkpoint round trip of a small non-official config: saved and loaded back, it predicts bit
+/// for bit; a config that does not fit the weights is an error naming a tensor.
+#[test]
+fn checkpoint_round_trip_small_config() {
+    use ptr_models::models::gameformer::checkpoint_io::{load_gameformer, save_gameformer};
+    let cfg = GameFormerConfig {
+        d_model: 32,
+        n_heads: 4,
+        d_ffn: 64,
+        encoder_layers: 2,
+        levels: 2,
+        modes: 3,
+        neighbors: 3,
+        future_len: 8,
+        map_points: 20,
+        segment: 10,
+        dropout: 0.1,
+    };
+    let m = cfg.init::<Cpu>(&Default::default(), 7).unwrap().eval();
+    let input = synthetic_input(2, 4, 5);
+    let a = official_outputs(&m.try_forward(&input).unwrap());
+    assert_eq!(a["dec.level2.interactions"].shape, vec![2, 4, 3, 8, 4]);
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("model.safetensors");
+    save_gameformer(&m, &p).unwrap();
+    let back = load_gameformer::<Cpu>(&p, &Default::default())
+        .unwrap()
+        .eval();
+    assert_eq!(back.config, cfg);
+    let b = official_outputs(&back.try_forward(&input).unwrap());
+    for (k, v) in &a {
+        assert_eq!(v, &b[k], "{k} after the round trip");
+    }
+    // Another width in the config beside the same weights.
+    let mut wide = cfg.clone();
+    wide.d_ffn = 128;
+    ptr_core::record::save_config(&wide, ptr_core::record::config_path(&p)).unwrap();
+    let e = load_gameformer::<Cpu>(&p, &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("linear1.weight"), "{e}");
+    // An input with another number of agents is an error naming it.
+    let e = m
+        .try_forward(&synthetic_input(1, 3, 5))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("agents"), "{e}");
 }

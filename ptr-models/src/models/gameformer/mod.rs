@@ -3,7 +3,7 @@
 //! [`GameFormerConfig::official`] is the official full model and loads the official weights
 //! strictly by their PyTorch names ([`official`]).
 //!
-//! - `config`: widths, levels, modes; `input`: the four input tensors from a tensor file;
+//! - `config`: widths, levels, modes; `checkpoint_io`: save / load with the config; `input`: the four input tensors from a tensor file;
 //! - `seq`: Sequential-indexed MLPs; `encoder`: agent LSTMs, lane / crosswalk encoders,
 //!   segmenting, the per-agent fusion encoder; `blocks`: Cross/SelfTransformer, GMM head,
 //!   FutureEncoder; `decoder`: level 0 and the interaction levels;
@@ -13,6 +13,7 @@
 //!   metrics of one sample (plan, collision, miss, planning error, prediction ADE/FDE).
 
 pub mod blocks;
+pub mod checkpoint_io;
 pub mod config;
 pub mod decoder;
 pub mod encoder;
