@@ -6,7 +6,9 @@
 //!     --inputs inputs.safetensors --out outputs.safetensors
 //! ptr forward --model mtr --weights runs/imported --inputs inputs.safetensors --out o.safetensors
 //! ptr forward --model ptr --config official-small --components none --weights W --inputs I --out O
+//! ptr forward --model gameformer --config official --weights gf_seed0.safetensors --inputs I --out O
 //! ```
+//! `--model gameformer` is `forward_gameformer` (GameFormer's inputs, outputs and names).
 //! `--model ptr` takes the PTR config of `--config` (MTR plus every planning component);
 //! `--components none|all|a,b` keeps none, all, or the listed ones of them (`none` is MTR, so an
 //! official MTR state_dict reproduces the official outputs through the PTR path too).
@@ -35,12 +37,15 @@ use ptr_models::models::mtr::official::{
 use ptr_models::models::mtr::trace::official_outputs;
 use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrInput, MtrTargets};
 
+use super::forward_gameformer::forward_gameformer;
+
 #[derive(Parser, Debug)]
 pub struct Args {
-    /// Model family: mtr, or ptr (MTR plus every planning component).
+    /// Model family: mtr, ptr (MTR plus every planning component), or gameformer.
     #[arg(long, default_value = "mtr")]
     pub model: String,
-    /// Config name (full, official-small, small, tiny) or a JSON file; required with a weights file.
+    /// Config name (mtr / ptr: full, official-small, small, tiny; gameformer: official) or a JSON
+    /// file; required with a weights file.
     #[arg(long)]
     pub config: Option<String>,
     /// Of the config's planning components keep `none`, `all` (default) or a comma list of names.
@@ -138,7 +143,7 @@ fn forward<B: Backend>(args: &Args, inputs: &TensorFile) -> Result<TensorFile, B
     let batch = batch_from_official_tensors(inputs, &args.inputs)?;
     if model.config.components.reachable_lanes().is_some() && batch.reachable_lanes.is_none() {
         return Err(format!(
-            "{}: the model has the reachable_lanes component but the inputs hold no reachable              lanes (run it with --components none, or without reachable_lanes)",
+            "{}: the model has the reachable_lanes component but the inputs hold no reachable lanes (run it with --components none, or without reachable_lanes)",
             args.inputs.display()
         )
         .into());
@@ -182,15 +187,22 @@ fn scalar(v: f64) -> HostTensor {
 }
 
 pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
-    if args.model != "mtr" && args.model != "ptr" {
-        return Err(format!("--model {}: unknown model (known: mtr, ptr)", args.model).into());
-    }
+    let gameformer = match args.model.as_str() {
+        "mtr" | "ptr" => false,
+        "gameformer" => true,
+        m => {
+            return Err(format!("--model {m}: unknown model (known: mtr, ptr, gameformer)").into())
+        }
+    };
     let inputs = read_safetensors(&args.inputs)?;
-    let file = match args.backend.as_str() {
-        "cpu" => forward::<ptr_backend_cpu::CpuBackend<f32>>(&args, &inputs)?,
+    let file = match (args.backend.as_str(), gameformer) {
+        ("cpu", false) => forward::<ptr_backend_cpu::CpuBackend<f32>>(&args, &inputs)?,
+        ("cpu", true) => forward_gameformer::<ptr_backend_cpu::CpuBackend<f32>>(&args, &inputs)?,
         #[cfg(feature = "wgpu")]
-        "wgpu" => forward::<ptr_backend_wgpu::WgpuBackend>(&args, &inputs)?,
-        b => return Err(format!("--backend {b}: not available in this build").into()),
+        ("wgpu", false) => forward::<ptr_backend_wgpu::WgpuBackend>(&args, &inputs)?,
+        #[cfg(feature = "wgpu")]
+        ("wgpu", true) => forward_gameformer::<ptr_backend_wgpu::WgpuBackend>(&args, &inputs)?,
+        (b, _) => return Err(format!("--backend {b}: not available in this build").into()),
     };
     write_safetensors(&args.out, &file)?;
     eprintln!(

@@ -1,4 +1,4 @@
-//! `ptr info --model mtr|ptr --config NAME|FILE`: facts about a model config as JSON
+//! `ptr info --model mtr|ptr|gameformer --config NAME|FILE`: facts about a model config as JSON
 //! (`{"model", "config", "params", "base_params", "components"}`). The base MTR's count comes from
 //! the layer shapes without allocating the model; a config with planning components (every PTR
 //! config) is built once on the CPU, since components also widen base layers (agent input,
@@ -13,10 +13,11 @@ use ptr_models::models::ptr as ptr_model;
 
 #[derive(Parser, Debug)]
 pub struct Args {
-    /// Model family: mtr, or ptr (MTR plus every planning component).
+    /// Model family: mtr, ptr (MTR plus every planning component), or gameformer.
     #[arg(long, default_value = "mtr")]
     pub model: String,
-    /// Config name (full, small, tiny; mtr also official-small) or a JSON file.
+    /// Config name (full, small, tiny; mtr also official-small; gameformer official, which `full`
+    /// also names) or a JSON file.
     #[arg(long, default_value = "full")]
     pub config: String,
 }
@@ -26,7 +27,9 @@ pub fn model_config(model: &str, config: &str) -> Result<MtrConfig, Box<dyn Erro
     let cfg = match model {
         "mtr" => MtrConfig::named_or_file(config),
         "ptr" => ptr_model::named_or_file(config),
-        m => return Err(format!("--model {m}: unknown model (known: mtr, ptr)").into()),
+        m => {
+            return Err(format!("--model {m}: unknown model (known: mtr, ptr, gameformer)").into())
+        }
     };
     Ok(cfg.map_err(|e| format!("--config: {e}"))?)
 }
@@ -45,6 +48,9 @@ pub fn count_params(cfg: &MtrConfig) -> Result<usize, Box<dyn Error>> {
 }
 
 pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
+    if args.model == "gameformer" {
+        return gameformer_info(&args);
+    }
     let cfg = model_config(&args.model, &args.config)?;
     let names: Vec<&str> = cfg.components.0.iter().map(|c| c.name()).collect();
     println!(
@@ -55,6 +61,28 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
             "params": count_params(&cfg)?,
             "base_params": cfg.num_params(),
             "components": names,
+        })
+    );
+    Ok(())
+}
+
+/// GameFormer's config (`official` or a JSON file), built on the CPU and counted.
+fn gameformer_info(args: &Args) -> Result<(), Box<dyn Error>> {
+    let name = if args.config == "full" {
+        "official"
+    } else {
+        &args.config
+    };
+    let cfg = super::forward_gameformer::gameformer_config(name)?;
+    let model = cfg.init::<ptr_backend_cpu::CpuBackend<f32>>(&Default::default(), 0)?;
+    println!(
+        "{}",
+        serde_json::json!({
+            "model": "gameformer",
+            "config": name,
+            "params": model.num_params(),
+            "base_params": model.num_params(),
+            "components": Vec::<String>::new(),
         })
     );
     Ok(())

@@ -6,6 +6,7 @@ pub mod cluster;
 pub mod evaluate;
 pub mod features;
 pub mod forward;
+pub mod forward_gameformer;
 pub mod import_mtr;
 pub mod info;
 pub mod inspect;

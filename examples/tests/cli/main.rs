@@ -5,6 +5,7 @@
 mod ablate;
 mod cluster;
 mod gameformer_features;
+mod gameformer_forward;
 mod info;
 mod inspect;
 mod mtr_official;

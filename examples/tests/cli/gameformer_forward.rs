@@ -1,0 +1,227 @@
+//! `ptr forward --model gameformer --config official` with the official seed-0 weights on the
+//! fixture's inputs writes the fixture's `enc.*` / `dec.*` / `loss.*` / `metrics.*` / `test.*`
+//! (`shared/data/gameformer/README.md` section 4). Tolerances: README 7's atol per tensor (4 to 15
+//! times the official code's own f32 noise), rtol 1e-6 on the loss and metrics (README 7), the
+//! selected plan within 2e-4 m (ptr-tests' `gameformer_official_loss.rs` says why), collision and
+//! miss exact; argmax modes may differ only where the stored top-2 gap is a near-tie (<= 1e-5).
+//! `ptr info --model gameformer` counts the official model's trainable values. Bad inputs (a
+//! missing or mis-shaped tensor, weights without a config) are errors naming file and tensor.
+
+use std::process::Command;
+
+use ptr_core::record::{read_safetensors, write_safetensors, HostTensor, TensorFile};
+use ptr_models::scenario::fixtures::require_fixture;
+
+use crate::support::{ptr, tmpdir};
+
+/// README 7's atol of the compared tensors (`{k}` = any level).
+fn atol(name: &str) -> f64 {
+    match name.rsplit('.').next().unwrap() {
+        "encodings" | "fusion_layer0_out" | "content" | "interactions" => 2e-5,
+        "scores" => 3e-6,
+        "future_encoding" => 5e-4,
+        "futures_pooled" | "interaction" => 5e-5,
+        "query" => 1e-5,
+        _ => 5e-5,
+    }
+}
+
+fn max_dev(got: &HostTensor, want: &HostTensor) -> f64 {
+    got.to_f64()
+        .iter()
+        .zip(want.to_f64())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
+fn fails(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_ptr"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "{args:?} must fail");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn forward_gameformer_reproduces_the_official_outputs() {
+    let (Some(weights), Some(scene)) = (
+        require_fixture("gameformer/gf_seed0.safetensors"),
+        require_fixture("gameformer/637f20cafde22ff8.safetensors"),
+    ) else {
+        return;
+    };
+    let tmp = tmpdir();
+    let want = read_safetensors(&scene).unwrap();
+    // Only the inputs travel, so every output comes from the model.
+    let inputs = TensorFile {
+        tensors: want
+            .tensors
+            .iter()
+            .filter(|(k, _)| k.starts_with("input."))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
+        metadata: want.metadata.clone(),
+    };
+    let in_path = tmp.path().join("inputs.safetensors");
+    write_safetensors(&in_path, &inputs).unwrap();
+    let out_path = tmp.path().join("out.safetensors");
+    let (w, i, o) = (
+        weights.to_str().unwrap(),
+        in_path.to_str().unwrap(),
+        out_path.to_str().unwrap(),
+    );
+    ptr(&[
+        "forward",
+        "--model",
+        "gameformer",
+        "--config",
+        "official",
+        "--weights",
+        w,
+        "--inputs",
+        i,
+        "--out",
+        o,
+    ]);
+    let got = read_safetensors(&out_path).unwrap();
+    let mut compared = 0;
+    let mut worst = (0.0f64, String::new());
+    for (key, wt) in want
+        .tensors
+        .iter()
+        .filter(|(k, _)| k.starts_with("enc.") || k.starts_with("dec."))
+    {
+        let g = got
+            .get(key)
+            .unwrap_or_else(|| panic!("output lacks `{key}`"));
+        assert_eq!(g.shape, wt.shape, "{key}: shape");
+        let d = max_dev(g, wt);
+        assert!(
+            d <= atol(key),
+            "{key}: max deviation {d:.2e} > {:.0e}",
+            atol(key)
+        );
+        if d / atol(key) > worst.0 {
+            worst = (d / atol(key), format!("{key} {d:.2e}"));
+        }
+        compared += 1;
+    }
+    eprintln!(
+        "{compared} enc/dec tensors; largest deviation / atol: {:.2} ({})",
+        worst.0, worst.1
+    );
+    assert!(compared >= 38, "only {compared} enc/dec tensors compared");
+    let scalar = |f: &TensorFile, k: &str| f.get(k).unwrap_or_else(|| panic!("`{k}`")).to_f64()[0];
+    for k in [
+        "loss.total",
+        "loss.level0.il",
+        "loss.level4.il",
+        "loss.level4.inter",
+        "metrics.plannerADE",
+        "metrics.plannerFDE",
+        "metrics.predictorADE",
+        "metrics.predictorFDE",
+    ] {
+        let (g, w) = (scalar(&got, k), scalar(&want, k));
+        assert!((g - w).abs() <= 1e-6 * w.abs(), "{k}: {g} vs official {w}");
+    }
+    for k in ["test.collision", "test.miss"] {
+        assert_eq!(
+            got.get(k).unwrap().to_f64(),
+            want.get(k).unwrap().to_f64(),
+            "{k}"
+        );
+    }
+    let (gm, wm, gap) = (
+        got.get("test.best_mode").unwrap().to_i64(),
+        want.get("test.best_mode").unwrap().to_i64(),
+        want.get("test.best_mode_gap").unwrap().to_f64(),
+    );
+    for (j, ((a, b), g)) in gm.iter().zip(&wm).zip(&gap).enumerate() {
+        assert!(
+            a == b || *g <= 1e-5,
+            "agent row {j}: mode {a} vs {b}, gap {g:.1e}"
+        );
+    }
+    let d_plan = max_dev(
+        got.get("test.plan").unwrap(),
+        want.get("test.plan").unwrap(),
+    );
+    // Heading (column 2) follows the plan's step differences; the xy columns decide the 2e-4.
+    let xy = |f: &TensorFile| {
+        let v = f.get("test.plan").unwrap().to_f64();
+        HostTensor::f64(
+            vec![v.len() / 3, 2],
+            v.chunks(3).flat_map(|c| [c[0], c[1]]).collect(),
+        )
+    };
+    let d_xy = max_dev(&xy(&got), &xy(&want));
+    assert!(
+        d_xy <= 2e-4,
+        "test.plan xy: {d_xy:.2e} (with heading {d_plan:.2e})"
+    );
+
+    // Bad inputs name the file and the tensor.
+    let mut missing = inputs.clone();
+    missing.tensors.remove("input.neighbors");
+    let miss_path = tmp.path().join("missing.safetensors");
+    write_safetensors(&miss_path, &missing).unwrap();
+    let base = [
+        "forward",
+        "--model",
+        "gameformer",
+        "--config",
+        "official",
+        "--weights",
+        w,
+    ];
+    let err = fails(
+        &[
+            &base[..],
+            &["--inputs", miss_path.to_str().unwrap(), "--out", o],
+        ]
+        .concat(),
+    );
+    assert!(
+        err.contains("missing.safetensors") && err.contains("input.neighbors"),
+        "{err}"
+    );
+    let mut shaped = inputs.clone();
+    let lanes = shaped.tensors.get_mut("input.map_lanes").unwrap();
+    let keep = lanes.numel() / 16 * 15;
+    lanes.shape[4] = 15;
+    *lanes = HostTensor::f32(
+        lanes.shape.clone(),
+        lanes.to_f64()[..keep].iter().map(|&v| v as f32).collect(),
+    );
+    let shaped_path = tmp.path().join("shaped.safetensors");
+    write_safetensors(&shaped_path, &shaped).unwrap();
+    let err = fails(
+        &[
+            &base[..],
+            &["--inputs", shaped_path.to_str().unwrap(), "--out", o],
+        ]
+        .concat(),
+    );
+    assert!(
+        err.contains("shaped.safetensors") && err.contains("input.map_lanes"),
+        "{err}"
+    );
+    let err = fails(&[
+        "forward",
+        "--model",
+        "gameformer",
+        "--weights",
+        w,
+        "--inputs",
+        i,
+        "--out",
+        o,
+    ]);
+    assert!(err.contains("--config"), "{err}");
+
+    let info = ptr(&["info", "--model", "gameformer", "--config", "official"]);
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(v["params"], 15_063_277, "{v}");
+}
