@@ -1,6 +1,6 @@
 //! Performance benchmark (DESIGN.md section 11): prints ONE JSON object of timings.
 //!
-//! `cargo run --release -p ptr-examples --example bench [-- --only matmul|encoder|planning]`
+//! `cargo run --release -p ptr-examples --example bench [-- --only matmul|gemm|encoder|data|features|planning|gameformer]`
 //!
 //! Sections are listed in `SECTIONS`; each adds its keys to the shared JSON map, so other parts of
 //! the project (data decode, features) add a section by appending a `(name, fn)` entry.
@@ -37,6 +37,7 @@ const SECTIONS: &[Section] = &[
     ("data", bench_data),
     ("features", bench_features),
     ("planning", bench_planning),
+    ("gameformer", bench_gameformer),
 ];
 
 /// Inserts `(key, value)` pairs measured by a library bench function.
@@ -64,6 +65,14 @@ fn bench_planning(out: &mut Map<String, Value>) {
         out,
         ptr_examples::bench_planning::bench_planning_train::<Bwd>(),
     );
+}
+
+/// The official GameFormer's eval forward and training step at batch 4 on the fixture's real
+/// scenario (`ptr_examples::bench_gameformer`).
+fn bench_gameformer(out: &mut Map<String, Value>) {
+    for (k, v) in ptr_examples::bench_gameformer::bench_gameformer::<Bwd>() {
+        out.insert(k, v);
+    }
 }
 
 const WARMUP: usize = 2;

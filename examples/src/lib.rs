@@ -3,5 +3,6 @@
 pub mod ablation_runs;
 pub mod bench_data;
 pub mod bench_features;
+pub mod bench_gameformer;
 pub mod bench_planning;
 pub mod cli;
