@@ -163,47 +163,30 @@ fn forward_gameformer_reproduces_the_official_outputs() {
     );
 
     // Bad inputs name the file and the tensor.
-    let mut missing = inputs.clone();
-    missing.tensors.remove("input.neighbors");
-    let miss_path = tmp.path().join("missing.safetensors");
-    write_safetensors(&miss_path, &missing).unwrap();
-    let base = [
-        "forward",
-        "--model",
-        "gameformer",
-        "--config",
-        "official",
-        "--weights",
-        w,
-    ];
-    let err = fails(
-        &[
-            &base[..],
-            &["--inputs", miss_path.to_str().unwrap(), "--out", o],
-        ]
-        .concat(),
-    );
+    let bad_input = |name: &str, edit: &dyn Fn(&mut TensorFile)| {
+        let mut file = inputs.clone();
+        edit(&mut file);
+        let path = tmp.path().join(name);
+        write_safetensors(&path, &file).unwrap();
+        let p = path.to_str().unwrap();
+        let args = ["forward", "--model", "gameformer", "--config", "official"];
+        fails(&[&args[..], &["--weights", w, "--inputs", p, "--out", o]].concat())
+    };
+    let err = bad_input("missing.safetensors", &|f| {
+        f.tensors.remove("input.neighbors");
+    });
     assert!(
         err.contains("missing.safetensors") && err.contains("input.neighbors"),
         "{err}"
     );
-    let mut shaped = inputs.clone();
-    let lanes = shaped.tensors.get_mut("input.map_lanes").unwrap();
-    let keep = lanes.numel() / 16 * 15;
-    lanes.shape[4] = 15;
-    *lanes = HostTensor::f32(
-        lanes.shape.clone(),
-        lanes.to_f64()[..keep].iter().map(|&v| v as f32).collect(),
-    );
-    let shaped_path = tmp.path().join("shaped.safetensors");
-    write_safetensors(&shaped_path, &shaped).unwrap();
-    let err = fails(
-        &[
-            &base[..],
-            &["--inputs", shaped_path.to_str().unwrap(), "--out", o],
-        ]
-        .concat(),
-    );
+    let err = bad_input("shaped.safetensors", &|f| {
+        let lanes = f.tensors.get_mut("input.map_lanes").unwrap();
+        let keep = lanes.numel() / 16 * 15;
+        let mut shape = lanes.shape.clone();
+        shape[4] = 15;
+        let values = lanes.to_f64()[..keep].iter().map(|&v| v as f32).collect();
+        *lanes = HostTensor::f32(shape, values);
+    });
     assert!(
         err.contains("shaped.safetensors") && err.contains("input.map_lanes"),
         "{err}"

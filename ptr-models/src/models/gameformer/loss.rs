@@ -79,6 +79,27 @@ fn norm2<B: Backend, const D: usize>(d: &Tensor<B, D>) -> Tensor<B, D> {
     d.square().sum_dim(D - 1).sqrt()
 }
 
+/// The index of the best value of `row` (the lowest with `lowest`, else the highest; the first
+/// index on ties, as `torch.argmin` / `argmax`) and its margin over the runner-up (infinite for a
+/// single value): how near a tie the choice was.
+pub fn best_and_gap(row: &[f64], lowest: bool) -> (usize, f64) {
+    // Negation is exact, so the lowest is the highest of the negated values.
+    let sign = if lowest { -1.0 } else { 1.0 };
+    let mut k = 0;
+    for (j, v) in row.iter().enumerate() {
+        if sign * v > sign * row[k] {
+            k = j;
+        }
+    }
+    let second = row
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != k)
+        .map(|(_, v)| sign * v)
+        .fold(f64::NEG_INFINITY, f64::max);
+    (k, sign * row[k] - second)
+}
+
 /// Joint best mode per sample from `traj [B, N, M, T, >= 2]` and `gt [B, N, T, >= 2]`, with the
 /// gap to the second best.
 pub fn best_modes<B: Backend>(traj: &Tensor<B, 5>, gt: &Tensor<B, 4>) -> (Vec<usize>, Vec<f64>) {
@@ -102,20 +123,9 @@ pub fn best_modes<B: Backend>(traj: &Tensor<B, 5>, gt: &Tensor<B, 4>) -> (Vec<us
     let mut best = Vec::with_capacity(b);
     let mut gap = Vec::with_capacity(b);
     for row in per.chunks_exact(m) {
-        let mut k = 0;
-        for (j, v) in row.iter().enumerate() {
-            if *v < row[k] {
-                k = j;
-            }
-        }
-        let second = row
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| *j != k)
-            .map(|(_, v)| *v)
-            .fold(f64::INFINITY, f64::min);
+        let (k, g) = best_and_gap(row, true);
         best.push(k);
-        gap.push(second - row[k]);
+        gap.push(g);
     }
     (best, gap)
 }
@@ -338,5 +348,24 @@ pub fn motion_metrics(
         planner_fde: fde / b as f64,
         predictor_ade: pade / cnt,
         predictor_fde: pfde / cnt,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::best_and_gap;
+
+    #[test]
+    fn best_and_gap_picks_the_first_extreme_and_its_margin() {
+        let row = [3.0, 1.0, 4.0, 1.0, 0.5 + 0.5];
+        assert_eq!(
+            best_and_gap(&row, true),
+            (1, 0.0),
+            "first of the tied lowest"
+        );
+        assert_eq!(best_and_gap(&row, false), (2, 1.0));
+        assert_eq!(best_and_gap(&[2.0, 2.5], true), (0, 0.5));
+        assert_eq!(best_and_gap(&[7.0], false), (0, f64::INFINITY));
+        assert_eq!(best_and_gap(&[7.0], true), (0, f64::INFINITY));
     }
 }

@@ -71,20 +71,9 @@ pub fn open_loop_metrics(
     let mut best_mode = Vec::with_capacity(n);
     let mut best_mode_gap = Vec::with_capacity(n);
     for row in scores.chunks_exact(modes) {
-        let mut k = 0;
-        for (j, v) in row.iter().enumerate() {
-            if *v > row[k] {
-                k = j;
-            }
-        }
-        let second = row
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| *j != k)
-            .map(|(_, v)| *v)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let (k, gap) = super::loss::best_and_gap(row, false);
         best_mode.push(k);
-        best_mode_gap.push(row[k] - second);
+        best_mode_gap.push(gap);
     }
     let mean = |i: usize, s: usize| {
         let at = ((i * modes + best_mode[i]) * t + s) * 4;
