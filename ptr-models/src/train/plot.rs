@@ -215,15 +215,23 @@ pub fn plot_log(jsonl: &Path, png: &Path) -> Result<Plot, PlotError> {
             pts,
         );
     }
-    let bytes = pm.encode_png().map_err(|e| render(&e.to_string()))?;
-    std::fs::write(png, bytes).map_err(|source| PlotError::Io {
-        path: png.to_path_buf(),
-        source,
-    })?;
+    write_png(&pm, png)?;
     Ok(Plot {
         panels: series.into_iter().map(|s| s.0).collect(),
         width,
         height,
+    })
+}
+
+/// Encodes `pm` and writes it to `png`.
+pub(crate) fn write_png(pm: &Pixmap, png: &Path) -> Result<(), PlotError> {
+    let bytes = pm.encode_png().map_err(|e| PlotError::Render {
+        path: png.to_path_buf(),
+        msg: e.to_string(),
+    })?;
+    std::fs::write(png, bytes).map_err(|source| PlotError::Io {
+        path: png.to_path_buf(),
+        source,
     })
 }
 

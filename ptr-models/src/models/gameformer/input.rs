@@ -54,21 +54,12 @@ impl Reader<'_> {
                 path: self.path.clone(),
                 key: key.into(),
             })?;
-        let ok = t.shape.len() == want.len()
-            && t.shape
-                .iter()
-                .zip(want)
-                .all(|(&g, w)| w.is_none_or(|w| w == g));
-        if !ok {
-            let w: Vec<String> = want
-                .iter()
-                .map(|w| w.map_or("_".into(), |v| v.to_string()))
-                .collect();
+        if let Some(want) = crate::models::shape_mismatch(&t.shape, want) {
             return Err(GameFormerInputError::Shape {
                 path: self.path.clone(),
                 key: key.into(),
                 got: t.shape.clone(),
-                want: format!("[{}]", w.join(", ")),
+                want,
             });
         }
         if let Some((i, v)) = t.first_non_finite() {

@@ -162,21 +162,12 @@ impl Reader<'_> {
 
     fn array(&self, key: &str, want: &[Option<usize>]) -> Result<Array, OfficialTensorError> {
         let t = self.get(key)?;
-        let ok = t.shape.len() == want.len()
-            && t.shape
-                .iter()
-                .zip(want)
-                .all(|(&g, w)| w.is_none_or(|w| w == g));
-        if !ok {
-            let w: Vec<String> = want
-                .iter()
-                .map(|w| w.map_or("_".to_string(), |v| v.to_string()))
-                .collect();
+        if let Some(want) = crate::models::shape_mismatch(&t.shape, want) {
             return Err(OfficialTensorError::Shape {
                 path: self.path.clone(),
                 key: key.into(),
                 got: t.shape.clone(),
-                want: format!("[{}]", w.join(", ")),
+                want,
             });
         }
         let data = t.to_f64().into_iter().map(|v| v as f32).collect();

@@ -158,11 +158,7 @@ pub fn draw_ablation_chart(summary: &AblationSummary, png: &Path) -> Result<Plot
             cv,
         );
     }
-    let bytes = pm.encode_png().map_err(|e| render(&e.to_string()))?;
-    std::fs::write(png, bytes).map_err(|source| PlotError::Io {
-        path: png.to_path_buf(),
-        source,
-    })?;
+    crate::train::plot::write_png(&pm, png)?;
     Ok(Plot {
         panels: panels.into_iter().map(|p| p.0).collect(),
         width,
