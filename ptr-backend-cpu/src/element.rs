@@ -384,9 +384,11 @@ impl CpuFloat for f32 {
     fn exp_fast(self) -> f32 {
         exp_f32(self)
     }
+    /// musl's `erff` (< 1 ulp, a few rational terms): the f64 series of `erf_f64` rounded to f32
+    /// is no more accurate and was 17 % of a GameFormer training step (GELU).
     #[inline]
     fn erf(self) -> f32 {
-        ptr_core::ops::erf_f64(self as f64) as f32
+        libm::erff(self)
     }
 }
 
@@ -443,6 +445,23 @@ pub fn exp_f32(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The f32 erf is within 1 ulp (of the f32 result, floored at f32's smallest normal) of the
+    /// f64 reference rounded to f32, over [-6, 6] in steps of 1/1024 and at +-0, +-inf and NaN.
+    #[test]
+    fn f32_erf_is_within_one_ulp_of_the_f64_reference() {
+        for i in -6144..=6144 {
+            let x = i as f32 / 1024.0;
+            let want = ptr_core::ops::erf_f64(x as f64) as f32;
+            let got = CpuFloat::erf(x);
+            let ulp = (want.abs().max(f32::MIN_POSITIVE) * f32::EPSILON).max(f32::MIN_POSITIVE);
+            assert!((got - want).abs() <= ulp, "erf({x}) = {got}, want {want}");
+        }
+        assert_eq!(CpuFloat::erf(0.0f32), 0.0);
+        assert_eq!(CpuFloat::erf(f32::INFINITY), 1.0);
+        assert_eq!(CpuFloat::erf(f32::NEG_INFINITY), -1.0);
+        assert!(CpuFloat::erf(f32::NAN).is_nan());
+    }
 
     /// Every f32 GEMM path this CPU has against an f64 triple loop, whole-matrix (serial and
     /// split over the pool) and sequential strided with `alpha` and accumulation: faer (the path

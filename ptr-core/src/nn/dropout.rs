@@ -28,7 +28,7 @@ impl Clone for Dropout {
 impl<B: Backend> crate::nn::Module<B> for Dropout {
     fn visit<V: crate::nn::ParamVisitor<B>>(&self, _: &str, _: &mut V) {}
     fn visit_mut<V: crate::nn::ParamVisitorMut<B>>(&mut self, prefix: &str, v: &mut V) {
-        v.mode(prefix, &mut self.mode);
+        v.dropout(prefix, self);
     }
 }
 
@@ -42,6 +42,11 @@ impl Dropout {
             mode: Mode::default(),
             rng: Mutex::new(StdRng::seed_from_u64(rng.random())),
         }
+    }
+
+    /// A fresh RNG drawn from `rng` (mode and p kept).
+    pub fn reseed(&mut self, rng: &mut StdRng) {
+        self.rng = Mutex::new(StdRng::seed_from_u64(rng.random()));
     }
 
     /// Whether this call would drop anything.

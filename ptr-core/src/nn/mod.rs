@@ -33,7 +33,7 @@ pub use local::{gather_attention, knn_grid, knn_neighbours};
 pub use loss::Reduction;
 pub use lstm::{Lstm, LstmConfig, LstmLayer, LstmOutput};
 pub use mlp::{Mlp, MlpConfig};
-pub use module::{join_path, Mode, Module, ParamVisitor, ParamVisitorMut};
+pub use module::{join_path, reseed_dropouts, Mode, Module, ParamVisitor, ParamVisitorMut};
 pub use param::{AutodiffModule, Buffer, Param};
 pub use polyline::{PolylineEncoder, PolylineEncoderConfig};
 pub use position::sine_embed;

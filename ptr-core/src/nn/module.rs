@@ -32,6 +32,24 @@ pub trait ParamVisitorMut<B: Backend> {
     fn buffer<const D: usize>(&mut self, _path: &str, _buffer: &mut Buffer<B, D>) {}
     /// A train/eval flag (Dropout, BatchNorm).
     fn mode(&mut self, _path: &str, _mode: &mut Mode) {}
+    /// A dropout layer (its RNG; by default only its mode is visited).
+    fn dropout(&mut self, path: &str, dropout: &mut super::Dropout) {
+        self.mode(path, &mut dropout.mode);
+    }
+}
+
+/// Re-seeds every dropout layer of `module` from `rng`, in the module's visiting order (so the
+/// same module and seed give the same masks: what exact resume needs). Modules need no
+/// hand-kept list of their dropouts.
+pub fn reseed_dropouts<B: Backend, M: Module<B>>(module: &mut M, rng: &mut rand::rngs::StdRng) {
+    struct Reseed<'a>(&'a mut rand::rngs::StdRng);
+    impl<B: Backend> ParamVisitorMut<B> for Reseed<'_> {
+        fn param<const D: usize>(&mut self, _: &str, _: &mut Param<B, D>) {}
+        fn dropout(&mut self, _: &str, d: &mut super::Dropout) {
+            d.reseed(self.0);
+        }
+    }
+    module.visit_mut("", &mut Reseed(rng));
 }
 
 /// Train/eval flag of a layer whose behaviour depends on it. New layers start in training mode,

@@ -514,8 +514,11 @@ impl<'g, 'a> MapContext<'g, 'a> {
         let mut radius = step;
         let mut current: Vec<LanePt> = Vec::new();
         while current.is_empty() && radius <= 50.0 + 1e-9 {
+            // Squared distances: `hypot` per map point was a hot spot of the features.
+            let r2 = radius * radius;
             for (li, l) in self.graph.lanes.iter().enumerate() {
-                if let Some(k) = l.xy.iter().position(|p| (p.0 - x).hypot(p.1 - y) <= radius) {
+                let near = |p: &(f64, f64)| (p.0 - x).powi(2) + (p.1 - y).powi(2) <= r2;
+                if let Some(k) = l.xy.iter().position(near) {
                     current.push((li, k));
                 }
             }
@@ -620,7 +623,8 @@ impl<'g, 'a> MapContext<'g, 'a> {
             if let Some((j, _)) = pts
                 .iter()
                 .enumerate()
-                .map(|(j, p)| (j, (p.0 - l.xy[k].0).hypot(p.1 - l.xy[k].1)))
+                // Squared distance: the same nearest point without a `hypot` per point.
+                .map(|(j, p)| (j, (p.0 - l.xy[k].0).powi(2) + (p.1 - l.xy[k].1).powi(2)))
                 .min_by(|a, b| a.1.total_cmp(&b.1))
             {
                 let (bx, by) = fr.pt(pts[j].0, pts[j].1);

@@ -12,6 +12,8 @@
 //! - `mtr`, `mtr_eval`, `mtr_diagnostics`: MTR's training step and loader, prediction and WOMD
 //!   evaluation, and the picture and probe of a trained model;
 //! - `planning_eval`, `command_plans`: open-loop planning evaluation and the plans under each command;
+//! - `gameformer`: GameFormer's (and PTR-GameFormer's) batches, training step and planning
+//!   evaluation under the same protocol;
 //! - `ablation`: the paper's ablation tables (rows, statistics over seeds, chart).
 
 pub mod ablation;
@@ -20,6 +22,7 @@ pub mod command_plans;
 pub mod context;
 pub mod data;
 pub mod device;
+pub mod gameformer;
 pub mod intention;
 pub mod log;
 pub mod mtr;

@@ -132,8 +132,9 @@ impl<B: Backend> SelfTransformer<B> {
     }
 }
 
-/// Per mode: `gaussian` `d -> 2d -> ELU -> Dropout -> T*4` (mu_x, mu_y, log_sig_x, log_sig_y per
-/// step) and `score` `d -> d/4 -> ELU -> Dropout -> 1`.
+/// Per mode: `gaussian` `d -> 2d -> ELU -> Dropout -> T*(4+e)` (mu_x, mu_y, log_sig_x, log_sig_y
+/// per step, then the planning components' `e` extra channels of the step, 0 in GameFormer) and
+/// `score` `d -> d/4 -> ELU -> Dropout -> 1`.
 #[derive(Clone, Debug)]
 pub struct GmmPredictor<B: Backend> {
     pub gaussian: Seq<B>,
@@ -143,15 +144,22 @@ pub struct GmmPredictor<B: Backend> {
 ptr_core::impl_module!(GmmPredictor { gaussian, score });
 
 impl<B: Backend> GmmPredictor<B> {
-    pub fn new(w: Widths, future_len: usize, device: &B::Device, rng: &mut StdRng) -> Self {
+    pub fn new(
+        w: Widths,
+        future_len: usize,
+        extra: usize,
+        device: &B::Device,
+        rng: &mut StdRng,
+    ) -> Self {
         let p = Some(w.dropout);
+        let out = future_len * (4 + extra);
         GmmPredictor {
-            gaussian: Seq::new(&[w.d, 2 * w.d, future_len * 4], Act::Elu, p, device, rng),
+            gaussian: Seq::new(&[w.d, 2 * w.d, out], Act::Elu, p, device, rng),
             score: Seq::new(&[w.d, w.d / 4, 1], Act::Elu, p, device, rng),
         }
     }
 
-    /// `x [n, m, d]` -> (`[n, m, T * 4]`, scores `[n, m]`).
+    /// `x [n, m, d]` -> (`[n, m, T * (4 + e)]`, scores `[n, m]`).
     pub fn forward(&self, x: &Tensor<B, 3>) -> (Tensor<B, 3>, Tensor<B, 2>) {
         let [n, m, _] = x.dims();
         (

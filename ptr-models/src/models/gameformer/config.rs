@@ -3,8 +3,18 @@
 //! decoder_levels=4)`, d_model 256, 8 heads, FFN 1024, dropout 0.1). The lane-encoder widths are
 //! the official ones relative to `d_model` (three 3 -> d/2 lines, a 1 -> d/4 speed limit, d/4
 //! attribute embeddings, a 2d -> 3d/2 -> d point MLP), so `official()` is exactly the paper's model.
+//!
+//! [`GameFormerConfig::lite`] is the CPU-research configuration of DESIGN.md section 6: one
+//! shared fusion pass over every agent's tokens (`shared_fusion`, see `encoder.rs`), polylines
+//! pooled into 2 tokens instead of 10, half the width, 2 encoder layers and 2 interaction levels.
+//! `components` are PTR's planning components on GameFormer (`planning.rs`); empty, the model is
+//! GameFormer exactly.
 
 use serde::{Deserialize, Serialize};
+
+use crate::planning::{
+    CommandStrategy, ComponentConfig, ComponentsConfig, ModelWidths, PolylineShape,
+};
 
 /// A config that cannot build a model; names the field.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -15,6 +25,8 @@ pub enum GameFormerConfigError {
         value: String,
         why: &'static str,
     },
+    #[error("GameFormer config: {0}")]
+    Component(String),
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,6 +50,13 @@ pub struct GameFormerConfig {
     /// Points per map segment (official 10): max-pooled into one token.
     pub segment: usize,
     pub dropout: f64,
+    /// One fusion-encoder pass over [all actors | every agent's map tokens] shared by all decoded
+    /// agents (the lite), instead of the official pass per agent over its own map.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub shared_fusion: bool,
+    /// PTR's planning components (empty: GameFormer).
+    #[serde(default, skip_serializing_if = "ComponentsConfig::is_empty")]
+    pub components: ComponentsConfig,
 }
 
 impl GameFormerConfig {
@@ -55,6 +74,56 @@ impl GameFormerConfig {
             map_points: 100,
             segment: 10,
             dropout: 0.1,
+            shared_fusion: false,
+            components: ComponentsConfig::default(),
+        }
+    }
+
+    /// GameFormer-lite (module docs): 2,154,075 trainable values against the official 15,063,277.
+    pub fn lite() -> Self {
+        GameFormerConfig {
+            d_model: 128,
+            n_heads: 8,
+            d_ffn: 512,
+            encoder_layers: 2,
+            levels: 2,
+            segment: 50,
+            shared_fusion: true,
+            ..Self::official()
+        }
+    }
+
+    /// `official`, `lite`, and `ptr-` of either (every planning component, `planning.rs`).
+    pub fn named(name: &str) -> Option<Self> {
+        match name.strip_prefix("ptr-") {
+            Some(base) => Self::named(base)
+                .filter(|_| !base.starts_with("ptr-"))
+                .map(super::planning::ptr_gameformer),
+            None => match name {
+                "official" => Some(Self::official()),
+                "lite" => Some(Self::lite()),
+                _ => None,
+            },
+        }
+    }
+
+    /// The host widths the planning components are built for: the decoder's queries are the
+    /// `modes` of each agent; GameFormer has no intention points, so no command points.
+    pub fn model_widths(&self) -> ModelWidths {
+        ModelWidths {
+            encoder: self.d_model,
+            decoder: self.d_model,
+            queries: self.modes,
+            decoder_layers: self.levels + 1,
+            decoder_heads: self.n_heads,
+            decoder_dropout: self.dropout,
+            map_decoder: self.d_model,
+            map_polyline: PolylineShape {
+                hidden: self.d_model,
+                num_layers: 3,
+                num_pre_layers: 1,
+            },
+            vehicle_command_points: None,
         }
     }
 
@@ -96,6 +165,31 @@ impl GameFormerConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", &self.dropout, "must be in [0, 1)");
         }
-        Ok(())
+        if self
+            .components
+            .0
+            .iter()
+            .any(|c| matches!(c, ComponentConfig::ReachableLanes(_)))
+        {
+            return bad(
+                "components",
+                &"reachable_lanes",
+                "reachable lanes are not wired into GameFormer yet (commands, collision and \
+                 dynamics are)",
+            );
+        }
+        if let Some(c) = self.components.commands() {
+            if c.strategy == CommandStrategy::OneHot {
+                return bad(
+                    "components",
+                    &"commands.strategy = one_hot",
+                    "early fusion into the agent LSTMs is not wired into GameFormer (preset and \
+                     mlp are)",
+                );
+            }
+        }
+        self.components
+            .validate(&self.model_widths())
+            .map_err(|e| GameFormerConfigError::Component(e.to_string()))
     }
 }

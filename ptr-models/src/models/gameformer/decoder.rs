@@ -13,6 +13,12 @@
 //! `B * N`; the FutureEncoder, pooling and SelfTransformer do not depend on the decoded agent and
 //! run once per level (README 4.3 says the official per-agent recomputation is bit-identical).
 //! The agent's current (x, y) is added to the means after each GMM head; log-sigmas are not offset.
+//!
+//! Planning components (`planning.rs`, the component layer's seams): the level-0 query's mode and
+//! agent embeddings are the base content of `init_queries` (the command component adds the
+//! agent's command embedding `e_c` to all M of its mode queries), its own actor token passes
+//! `center_feature`, and each GMM head emits the components' extra channels after the 4 of each
+//! step ([`Level::extra`]). With no component the expressions are the official ones.
 
 use ptr_core::nn::{Embedding, EmbeddingConfig};
 use ptr_core::prelude::*;
@@ -21,6 +27,7 @@ use rand::rngs::StdRng;
 use super::blocks::{CrossTransformer, FutureEncoder, GmmPredictor, SelfTransformer, Widths};
 use super::config::GameFormerConfig;
 use super::encoder::Encoded;
+use crate::planning::{CenterAgents, Components, PlanningComponent, QueryInit};
 
 #[derive(Clone, Debug)]
 pub struct InitialDecoder<B: Backend> {
@@ -55,6 +62,8 @@ ptr_core::impl_module!(InteractionDecoder {
 pub struct Level<B: Backend> {
     /// `[B, N, M, T, 4]`: mu_x, mu_y (ego frame, current position included), log_sig_x, log_sig_y.
     pub interactions: Tensor<B, 5>,
+    /// The planning components' extra head channels `[B, N, M, T, e]` (None: e = 0).
+    pub extra: Option<Tensor<B, 5>>,
     /// Mode logits `[B, N, M]`.
     pub scores: Tensor<B, 3>,
     /// CrossTransformer output `[B, N, M, d]`.
@@ -76,6 +85,8 @@ pub struct GameFormerDecoder<B: Backend> {
     /// Shared by every interaction level (the official file stores it once per level, tied).
     pub future_encoder: FutureEncoder<B>,
     pub future_len: usize,
+    /// Extra head channels per step (the planning components').
+    pub extra_channels: usize,
 }
 
 ptr_core::impl_module!(GameFormerDecoder {
@@ -85,7 +96,7 @@ ptr_core::impl_module!(GameFormerDecoder {
 });
 
 impl<B: Backend> GameFormerDecoder<B> {
-    pub fn new(cfg: &GameFormerConfig, device: &B::Device, rng: &mut StdRng) -> Self {
+    pub fn new(cfg: &GameFormerConfig, extra: usize, device: &B::Device, rng: &mut StdRng) -> Self {
         let w = Widths {
             d: cfg.d_model,
             heads: cfg.n_heads,
@@ -100,33 +111,54 @@ impl<B: Backend> GameFormerDecoder<B> {
                 agent_query_embedding: EmbeddingConfig::new(cfg.agents(), cfg.d_model)
                     .init(device, rng),
                 query_encoder: CrossTransformer::new(w, device, rng),
-                predictor: GmmPredictor::new(w, cfg.future_len, device, rng),
+                predictor: GmmPredictor::new(w, cfg.future_len, extra, device, rng),
             },
             interaction_stage: (0..cfg.levels)
                 .map(|_| InteractionDecoder {
                     interaction_encoder: SelfTransformer::new(w, device, rng),
                     query_encoder: CrossTransformer::new(w, device, rng),
-                    decoder: GmmPredictor::new(w, cfg.future_len, device, rng),
+                    decoder: GmmPredictor::new(w, cfg.future_len, extra, device, rng),
                 })
                 .collect(),
             future_encoder,
             future_len: cfg.future_len,
+            extra_channels: extra,
         }
     }
 
-    /// The GMM head's `[B*N, M, T*4]` as `[B, N, M, T, 4]` with the current (x, y) added to mu.
-    fn trajectories(&self, raw: Tensor<B, 3>, current: &Tensor<B, 3>) -> Tensor<B, 5> {
+    /// The GMM head's `[B*N, M, T*(4+e)]` as `[B, N, M, T, 4]` with the current (x, y) added to
+    /// mu, and the extra channels `[B, N, M, T, e]`.
+    fn trajectories(
+        &self,
+        raw: Tensor<B, 3>,
+        current: &Tensor<B, 3>,
+    ) -> (Tensor<B, 5>, Option<Tensor<B, 5>>) {
         let [b, n, _] = current.dims();
         let m = raw.dims()[1];
-        let t = self.future_len;
+        let (t, e) = (self.future_len, self.extra_channels);
         let xy = current.narrow(2, 0, 2);
         let offset: Tensor<B, 5> =
             Tensor::cat(&[xy.clone(), xy.zeros_like()], 2).reshape([b, n, 1, 1, 4]);
-        raw.reshape([b, n, m, t, 4]) + offset
+        if e == 0 {
+            return (raw.reshape([b, n, m, t, 4]) + offset, None);
+        }
+        let all: Tensor<B, 5> = raw.reshape([b, n, m, t, 4 + e]);
+        (all.narrow(4, 0, 4) + offset, Some(all.narrow(4, 4, e)))
     }
 
-    /// Every level, 0..=levels.
+    /// Every level, 0..=levels (GameFormer: no component).
     pub fn forward(&self, enc: &Encoded<B>) -> Vec<Level<B>> {
+        self.forward_with(enc, &Components::default(), None)
+    }
+
+    /// Every level with the planning components; `center` names the `B * N` decoded agents (row
+    /// `b * N + i`: agent i of sample b), needed when `components` is not empty.
+    pub fn forward_with(
+        &self,
+        enc: &Encoded<B>,
+        components: &Components<B>,
+        center: Option<&CenterAgents<'_>>,
+    ) -> Vec<Level<B>> {
         let [b, n, k, d] = enc.encodings.dims();
         let device = enc.encodings.device();
         let cur = enc.current.narrow(1, 0, n);
@@ -139,7 +171,7 @@ impl<B: Backend> GameFormerDecoder<B> {
         let m = init.multi_modal_query_embedding.weight.dims()[0];
         let diag_idx =
             IntTensor::from_vec((0..n).map(|i| (i * k + i) as i64).collect(), [n], &device);
-        let own: Tensor<B, 3> = enc
+        let mut own: Tensor<B, 3> = enc
             .encodings
             .reshape([b, n * k, d])
             .index_select(1, &diag_idx);
@@ -154,13 +186,24 @@ impl<B: Backend> GameFormerDecoder<B> {
             .val()
             .narrow(0, 0, n)
             .reshape([1, n, 1, d]);
-        let query = own.reshape([b, n, 1, d]) + (modes + agents);
+        let mut embedded: Tensor<B, 4> = modes + agents;
+        if let (false, Some(c)) = (components.is_empty(), center) {
+            let f = components.center_feature(own.reshape([b * n, d]), c);
+            own = f.reshape([b, n, d]);
+            let content: Tensor<B, 3> = embedded.expand([b, n, m, d]).reshape([b * n, m, d]);
+            let anchors = Tensor::zeros([b * n, m, 2], &device);
+            let init = components.init_queries(QueryInit { content, anchors }, c);
+            embedded = init.content.reshape([b, n, m, d]);
+        }
+        let query = own.reshape([b, n, 1, d]) + embedded;
         let content = init
             .query_encoder
             .forward(&query.reshape([b * n, m, d]), &kv, &kv_mask);
         let (raw, scores) = init.predictor.forward(&content);
+        let (interactions, extra) = self.trajectories(raw, &cur);
         let mut levels = vec![Level {
-            interactions: self.trajectories(raw, &cur),
+            interactions,
+            extra,
             scores: scores.reshape([b, n, m]),
             content: content.reshape([b, n, m, d]),
             query: Some(query),
@@ -200,8 +243,10 @@ impl<B: Backend> GameFormerDecoder<B> {
             let q = prev.content.add(&fut).reshape([b * n, m, d]);
             let content = stage.query_encoder.forward(&q, &ctx, &mask);
             let (raw, scores) = stage.decoder.forward(&content);
+            let (interactions, extra) = self.trajectories(raw, &cur);
             levels.push(Level {
-                interactions: self.trajectories(raw, &cur),
+                interactions,
+                extra,
                 scores: scores.reshape([b, n, m]),
                 content: content.reshape([b, n, m, d]),
                 query: None,

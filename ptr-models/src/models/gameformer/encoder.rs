@@ -7,6 +7,15 @@
 //!
 //! The per-agent fusion passes share their weights and are independent, so they run as one batch
 //! of `B * N` token sets: the same values as the official loop over agents, up to rounding.
+//!
+//! `shared_fusion` (GameFormer-lite, DESIGN.md section 6): one pass per sample over [all actors |
+//! every agent's lane segments | every agent's crosswalk segments] (`K' = A + N (S_l + S_c)`),
+//! whose output every decoded agent reads as its context (the same `[B, N, K', d]` view for each
+//! agent; actor i is still token i, so the decoder's own-token query is unchanged). Each agent's
+//! map is in the one ego frame, so the agents' token sets join without a transform; tokens of
+//! lanes two agents share appear twice. With 2 tokens per polyline (`segment` 50) the pass has
+//! 231 tokens where the official 11 passes have 111 each, so attention and FFN cost about a third
+//! of the per-agent passes at equal width.
 //! Parameter paths are the official `encoder.*` names (`ego_encoder.motion.weight_ih_l0`,
 //! `lane_encoder.pointnet.2.weight`, `fusion_encoder.layers.5.linear2.bias`, ...).
 
@@ -253,6 +262,8 @@ pub struct GameFormerEncoder<B: Backend> {
     pub crosswalk_encoder: CrosswalkEncoder<B>,
     pub fusion_encoder: Encoder<B>,
     pub segment: usize,
+    /// One fusion pass shared by all decoded agents (module docs).
+    pub shared_fusion: bool,
 }
 
 ptr_core::impl_module!(GameFormerEncoder {
@@ -282,6 +293,7 @@ impl<B: Backend> GameFormerEncoder<B> {
             }
             .init(device, rng),
             segment: cfg.segment,
+            shared_fusion: cfg.shared_fusion,
         }
     }
 
@@ -323,19 +335,53 @@ impl<B: Backend> GameFormerEncoder<B> {
         let (cws, cws_mask) = segment(&cw_points, &cw_x, self.segment);
         let (sl, sc) = (lanes.dims()[1], cws.dims()[1]);
 
-        // One fusion pass per decoded agent, batched over (sample, agent).
-        let actors_tok: Tensor<B, 4> = encoded_actors.reshape([b, 1, a, d]).expand([b, n, a, d]);
-        let tokens = Tensor::cat(
-            &[
-                actors_tok.reshape([b * n, a, d]),
-                lanes.clone(),
-                cws.clone(),
-            ],
-            1,
-        );
-        let am: BoolTensor<B, 3> = actor_mask.reshape([b, 1, a]).expand([b, n, a]);
-        let mask = BoolTensor::cat(&[am.reshape([b * n, a]), lanes_mask, cws_mask], 1);
-        let k = a + sl + sc;
+        // One fusion pass per decoded agent, batched over (sample, agent); or one per sample.
+        let (tokens, mask, k) = if self.shared_fusion {
+            let tokens = Tensor::cat(
+                &[
+                    encoded_actors.clone(),
+                    lanes.reshape([b, n * sl, d]),
+                    cws.reshape([b, n * sc, d]),
+                ],
+                1,
+            );
+            let mask = BoolTensor::cat(
+                &[
+                    actor_mask.clone(),
+                    lanes_mask.reshape([b, n * sl]),
+                    cws_mask.reshape([b, n * sc]),
+                ],
+                1,
+            );
+            (tokens, mask, a + n * (sl + sc))
+        } else {
+            let actors_tok: Tensor<B, 4> =
+                encoded_actors.reshape([b, 1, a, d]).expand([b, n, a, d]);
+            let tokens = Tensor::cat(
+                &[
+                    actors_tok.reshape([b * n, a, d]),
+                    lanes.clone(),
+                    cws.clone(),
+                ],
+                1,
+            );
+            let am: BoolTensor<B, 3> = actor_mask.reshape([b, 1, a]).expand([b, n, a]);
+            let mask = BoolTensor::cat(&[am.reshape([b * n, a]), lanes_mask, cws_mask], 1);
+            (tokens, mask, a + sl + sc)
+        };
+        // Every decoded agent's view `[B, N, K, d]` of the pass output.
+        let per_agent = |x: Tensor<B, 3>| -> Tensor<B, 4> {
+            if self.shared_fusion {
+                x.reshape([b, 1, k, d]).expand([b, n, k, d])
+            } else {
+                x.reshape([b, n, k, d])
+            }
+        };
+        let masks: BoolTensor<B, 3> = if self.shared_fusion {
+            mask.reshape([b, 1, k]).expand([b, n, k])
+        } else {
+            mask.reshape([b, n, k])
+        };
         let mut x = tokens;
         let mut layer0 = None;
         for (i, l) in self.fusion_encoder.layers.iter().enumerate() {
@@ -353,9 +399,9 @@ impl<B: Backend> GameFormerEncoder<B> {
             crosswalk_points: cw_points.reshape([b, n, nc, pc, d]),
             lanes_segmented: lanes.reshape([b, n, sl, d]),
             crosswalks_segmented: cws.reshape([b, n, sc, d]),
-            fusion_layer0_out: layer0.reshape([b, n, k, d]),
-            encodings: x.reshape([b, n, k, d]),
-            masks: mask.reshape([b, n, k]),
+            fusion_layer0_out: per_agent(layer0),
+            encodings: per_agent(x),
+            masks,
             actor_mask,
             current,
         }

@@ -10,7 +10,9 @@
 //! - `official`: strict load of an official state_dict; `trace`: outputs under the fixture's
 //!   `enc.*` / `dec.*` names;
 //! - `loss`: the official `level_k_loss` and `motion_metrics`; `open_loop`: the open-loop test
-//!   metrics of one sample (plan, collision, miss, planning error, prediction ADE/FDE).
+//!   metrics of one sample (plan, collision, miss, planning error, prediction ADE/FDE);
+//! - `planning`: PTR's planning components on GameFormer (the adapter to the component layer's
+//!   seams, the PTR-GameFormer config, the loss view of the ego's plan).
 
 pub mod blocks;
 pub mod checkpoint_io;
@@ -21,6 +23,7 @@ pub mod input;
 pub mod loss;
 pub mod official;
 pub mod open_loop;
+pub mod planning;
 pub mod seq;
 pub mod trace;
 
@@ -28,6 +31,9 @@ pub use config::{GameFormerConfig, GameFormerConfigError};
 pub use decoder::{GameFormerDecoder, Level};
 pub use encoder::{Encoded, GameFormerEncoder};
 pub use input::{GameFormerInput, GameFormerInputError};
+pub use planning::DecodedAgents;
+
+use crate::planning::Components;
 
 use ptr_core::prelude::*;
 use rand::rngs::StdRng;
@@ -44,15 +50,21 @@ pub enum GameFormerShapeError {
     },
 }
 
-/// The model: `encoder.*` and `decoder.*` as in the official state_dict.
+/// The model: `encoder.*` and `decoder.*` as in the official state_dict, and the planning
+/// components under `components.*` (none in GameFormer).
 #[derive(Clone, Debug)]
 pub struct GameFormer<B: Backend> {
     pub encoder: GameFormerEncoder<B>,
     pub decoder: GameFormerDecoder<B>,
+    pub components: Components<B>,
     pub config: GameFormerConfig,
 }
 
-ptr_core::impl_module!(GameFormer { encoder, decoder });
+ptr_core::impl_module!(GameFormer {
+    encoder,
+    decoder,
+    components
+});
 
 /// The encoder's tensors and every level (0..=levels) of the decoder.
 #[derive(Clone, Debug)]
@@ -70,9 +82,18 @@ impl GameFormerConfig {
     ) -> Result<GameFormer<B>, GameFormerConfigError> {
         self.validate()?;
         let mut rng = StdRng::seed_from_u64(seed);
+        let extra = self.components.0.iter().map(|c| c.head_channels()).sum();
+        // Components draw after the base model, so a config without them has GameFormer's weights.
+        let encoder = GameFormerEncoder::new(self, device, &mut rng);
+        let decoder = GameFormerDecoder::new(self, extra, device, &mut rng);
+        let components = self
+            .components
+            .init(&self.model_widths(), device, &mut rng)
+            .map_err(|e| GameFormerConfigError::Component(e.to_string()))?;
         Ok(GameFormer {
-            encoder: GameFormerEncoder::new(self, device, &mut rng),
-            decoder: GameFormerDecoder::new(self, device, &mut rng),
+            encoder,
+            decoder,
+            components,
             config: self.clone(),
         })
     }
@@ -115,10 +136,39 @@ impl<B: Backend> GameFormer<B> {
         Ok(self.forward(input))
     }
 
-    /// Encoder and every decoder level (inputs assumed checked).
+    /// Encoder and every decoder level (inputs assumed checked); every command Unknown.
     pub fn forward(&self, input: &GameFormerInput<B>) -> GameFormerOutput<B> {
+        self.forward_agents(input, None)
+    }
+
+    /// As [`forward`](Self::forward), with the decoded agents' types and visible commands for
+    /// the planning components (None: types from the input, every command Unknown).
+    pub fn forward_agents(
+        &self,
+        input: &GameFormerInput<B>,
+        agents: Option<&DecodedAgents>,
+    ) -> GameFormerOutput<B> {
         let encoded = self.encoder.forward(input);
-        let levels = self.decoder.forward(&encoded);
+        if self.components.is_empty() {
+            let levels = self.decoder.forward(&encoded);
+            return GameFormerOutput { encoded, levels };
+        }
+        let own;
+        let agents = match agents {
+            Some(a) => a,
+            None => {
+                own = DecodedAgents::from_current(&encoded.current, self.config.agents());
+                &own
+            }
+        };
+        let levels = self
+            .decoder
+            .forward_with(&encoded, &self.components, Some(&agents.center()));
         GameFormerOutput { encoded, levels }
+    }
+
+    /// Re-seeds every dropout of the model from `seed` (visiting order).
+    pub fn reseed(&mut self, seed: u64) {
+        ptr_core::nn::reseed_dropouts(self, &mut StdRng::seed_from_u64(seed));
     }
 }
