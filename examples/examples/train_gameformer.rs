@@ -11,7 +11,8 @@
 //! pe_5s, ade, fde}, "params": ...}`. Pictures: `<out>/<model>/plan_level{k}.png`, the ego's
 //! modes and the neighbours' modes at each level of a held-out scene. The flags are
 //! `train_mtr`'s (`ptr_examples::cli::train_args`); `--config` names the GameFormer config
-//! (`lite`, `official` or a JSON file; default `lite`) and `--lr` defaults to 1e-3 here. Each
+//! (`lite`, `official`, `ptr-lite` etc. or a JSON file; default `lite`), `--lr` defaults to 1e-3
+//! and the quick recipe's wall-clock cap to 420 s per model here. Each
 //! model trains under `<out>/gameformer` and `<out>/ptr_gameformer` (`--resume DIR` resumes both
 //! from there).
 
@@ -21,6 +22,7 @@ use std::time::Instant;
 
 use clap::Parser;
 use ptr_core::nn::Module;
+use ptr_examples::cli::forward_gameformer::gameformer_config;
 use ptr_examples::cli::train_args::TrainArgs;
 use ptr_examples::cli::train_run::{FeatureSets, TrainBackend as B};
 use ptr_models::models::gameformer::planning::ptr_gameformer;
@@ -39,6 +41,9 @@ use serde_json::json;
 /// epochs of WOMD; MTR's quick 5e-3 diverges here).
 const DEFAULT_LR: f64 = 1e-3;
 
+/// The wall-clock cap per model of `--quick` (module docs).
+const QUICK_MAX_SECONDS: f64 = 420.0;
+
 #[derive(Parser, Debug)]
 #[command(about = "Train GameFormer-lite and PTR-GameFormer-lite and compare their planning")]
 struct Args {
@@ -50,14 +55,6 @@ struct Args {
     compare: Vec<PathBuf>,
 }
 
-fn config(name: &str) -> Result<GameFormerConfig, Box<dyn Error>> {
-    match GameFormerConfig::named(name) {
-        Some(c) => Ok(c),
-        None => Ok(ptr_core::record::load_config(std::path::Path::new(name))
-            .map_err(|e| format!("--config {name}: {e}"))?),
-    }
-}
-
 fn main() -> Result<(), Box<dyn Error>> {
     let args = Args::parse();
     let a = &args.train;
@@ -66,7 +63,17 @@ fn main() -> Result<(), Box<dyn Error>> {
     if a.lr.is_none() {
         recipe.lr = DEFAULT_LR;
     }
-    let base = config(a.config.as_deref().unwrap_or("lite"))?;
+    // The lite trains at about 7 scenes/s on 2 cores (MTR tiny: 34), so the quick recipe's 170 s
+    // cap would stop it near step 200 of 480: its own cap, unless --max-seconds.
+    if a.max_seconds.is_none() && recipe.name == "quick" {
+        recipe.max_seconds = Some(QUICK_MAX_SECONDS);
+    }
+    let base = gameformer_config(a.config.as_deref().unwrap_or("lite"))?;
+    // GameFormer is the base without components; PTR-GameFormer adds every one GameFormer takes.
+    let base = GameFormerConfig {
+        components: Default::default(),
+        ..base
+    };
     let run = a.run_data(&recipe)?;
     run.notes.iter().for_each(|n| eprintln!("{n}"));
     let (train, val) = (&run.train, &run.val);

@@ -291,7 +291,33 @@ fn checkpoint_round_trip_small_config() {
         map_points: 20,
         segment: 10,
         dropout: 0.1,
+        shared_fusion: false,
+        query_residual: false,
+        components: Default::default(),
     };
+    // The lite's switches and PTR's components round-trip too (config and `components.*`).
+    let ptr_lite = ptr_models::models::gameformer::planning::ptr_gameformer(GameFormerConfig {
+        shared_fusion: true,
+        query_residual: true,
+        ..cfg.clone()
+    });
+    let m = ptr_lite.init::<Cpu>(&Default::default(), 7).unwrap().eval();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("model.safetensors");
+    save_gameformer(&m, &p).unwrap();
+    let back = load_gameformer::<Cpu>(&p, &Default::default())
+        .unwrap()
+        .eval();
+    assert_eq!(back.config, ptr_lite);
+    let input = synthetic_input(2, 4, 5);
+    let (a, b) = (m.forward(&input), back.forward(&input));
+    for (x, y) in a.levels.iter().zip(&b.levels) {
+        assert_eq!(x.interactions.to_vec_f32(), y.interactions.to_vec_f32());
+        assert_eq!(
+            x.extra.as_ref().map(|e| e.to_vec_f32()),
+            y.extra.as_ref().map(|e| e.to_vec_f32())
+        );
+    }
     let m = cfg.init::<Cpu>(&Default::default(), 7).unwrap().eval();
     let input = synthetic_input(2, 4, 5);
     let a = official_outputs(&m.try_forward(&input).unwrap());

@@ -31,14 +31,18 @@ use ptr_models::models::gameformer::{GameFormer, GameFormerConfig, GameFormerInp
 
 use super::forward::Args;
 
-/// `official` or a JSON file of a [`GameFormerConfig`] (strict: unknown keys are errors).
+/// A named config (`official`, `lite`, `ptr-official`, `ptr-lite`: `GameFormerConfig::named`) or
+/// a JSON file of a [`GameFormerConfig`] (strict: unknown keys are errors).
 pub fn gameformer_config(name: &str) -> Result<GameFormerConfig, Box<dyn Error>> {
-    if name == "official" {
-        return Ok(GameFormerConfig::official());
+    if let Some(c) = GameFormerConfig::named(name) {
+        return Ok(c);
     }
     let path = Path::new(name);
     if !path.is_file() {
-        return Err(format!("--config {name}: neither `official` nor a JSON file").into());
+        return Err(format!(
+            "--config {name}: neither a name (official, lite, ptr-official, ptr-lite) nor a JSON file"
+        )
+        .into());
     }
     let cfg: GameFormerConfig = load_config(path)?;
     cfg.validate().map_err(|e| format!("{name}: {e}"))?;

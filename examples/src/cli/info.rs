@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long, default_value = "mtr")]
     pub model: String,
     /// Config name (full, small, tiny; mtr also official-small; gameformer official, which `full`
-    /// also names) or a JSON file.
+    /// also names, lite, ptr-official, ptr-lite) or a JSON file.
     #[arg(long, default_value = "full")]
     pub config: String,
 }
@@ -66,7 +66,8 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     Ok(())
 }
 
-/// GameFormer's config (`official` or a JSON file), built on the CPU and counted.
+/// GameFormer's config (a name of `GameFormerConfig::named` or a JSON file), built on the CPU and
+/// counted.
 fn gameformer_info(args: &Args) -> Result<(), Box<dyn Error>> {
     let name = if args.config == "full" {
         "official"
@@ -75,14 +76,20 @@ fn gameformer_info(args: &Args) -> Result<(), Box<dyn Error>> {
     };
     let cfg = super::forward_gameformer::gameformer_config(name)?;
     let model = cfg.init::<ptr_backend_cpu::CpuBackend<f32>>(&Default::default(), 0)?;
+    let base = ptr_models::models::gameformer::GameFormerConfig {
+        components: Default::default(),
+        ..cfg.clone()
+    }
+    .init::<ptr_backend_cpu::CpuBackend<f32>>(&Default::default(), 0)?;
     println!(
         "{}",
         serde_json::json!({
             "model": "gameformer",
             "config": name,
             "params": model.num_params(),
-            "base_params": model.num_params(),
-            "components": Vec::<String>::new(),
+            "base_params": base.num_params(),
+            "components": model.components.names(),
+            "shared_fusion": cfg.shared_fusion,
         })
     );
     Ok(())

@@ -550,3 +550,72 @@ pub fn gameformer_output_lr_groups(
         .map(group)
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::gameformer::planning::ptr_gameformer;
+    use crate::models::gameformer::GameFormerConfig;
+    use crate::train::trainer::LrGroups;
+    use ptr_backend_cpu::CpuAutodiff;
+    use ptr_core::nn::Module;
+
+    /// The groups name every level's GMM output layer of the built model (weight and bias), and
+    /// their row period divides its rows: `4` per step without components, `4 + 2` with the
+    /// dynamics channels, whose speed row (5) takes the factor beside `mu_x`, `mu_y`.
+    #[test]
+    fn output_lr_groups_match_every_level_head() {
+        for cfg in [
+            GameFormerConfig::lite(),
+            ptr_gameformer(GameFormerConfig::lite()),
+        ] {
+            let groups = gameformer_output_lr_groups(&cfg, 20.0);
+            let m: GameFormer<CpuAutodiff<f32>> = cfg.init(&Default::default(), 0).unwrap();
+            let snap = LrGroups::snapshot(&groups, &m);
+            assert_eq!(
+                snap.paths().len(),
+                2 * (cfg.levels + 1),
+                "{:?}",
+                snap.paths()
+            );
+            let dyn_on = !cfg.components.is_empty();
+            let (period, rows) = if dyn_on {
+                (6, vec![0, 1, 5])
+            } else {
+                (4, vec![0, 1])
+            };
+            for g in &groups {
+                assert_eq!((g.row_period, &g.rows), (period, &rows));
+            }
+            for (p, dims) in m.param_shapes() {
+                if p.contains("gaussian.3.") {
+                    assert_eq!(dims[0], cfg.future_len * period, "{p}");
+                }
+            }
+        }
+    }
+
+    /// A scene too short for a planning sample is dropped from its batch and named; a batch of
+    /// only such scenes is an error naming the batch and the scene. Batches are deterministic in
+    /// (seed, epoch, batch), and the ego's command is always visible.
+    #[test]
+    fn batches_drop_short_scenes_and_repeat_exactly() {
+        use crate::scenario::synth::{generate_dataset, SynthConfig};
+        let mut scenes = generate_dataset(&SynthConfig::default(), 2, 40);
+        for t in &mut scenes[1].tracks {
+            t.states.truncate(30);
+        }
+        let cfg = PlanningConfig::default();
+        let b = make_planning_batch(&scenes, &cfg, &[0, 1], 1.0, 0, (0, 0)).unwrap();
+        assert_eq!(b.batch.len(), 1);
+        assert_eq!(b.skipped[0].scenario_id, scenes[1].scenario_id);
+        let again = make_planning_batch(&scenes, &cfg, &[0, 1], 1.0, 0, (0, 0)).unwrap();
+        assert_eq!(b.batch.ids, again.batch.ids);
+        assert_eq!(b.batch.gt, again.batch.gt);
+        assert_ne!(b.batch.commands[0], Command::Unknown);
+        let e = make_planning_batch(&scenes, &cfg, &[1], 1.0, 0, (3, 7)).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("batch 7") && msg.contains("epoch 3"), "{msg}");
+        assert!(msg.contains(&scenes[1].scenario_id), "{msg}");
+    }
+}

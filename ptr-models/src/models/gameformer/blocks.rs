@@ -52,16 +52,22 @@ pub struct Widths {
     pub heads: usize,
     pub ffn: usize,
     pub dropout: f64,
+    /// The CrossTransformer adds its query to the attention output (the lite; README section 8:
+    /// the official does not).
+    pub query_residual: bool,
 }
 
 /// `a = LN1(MHA(q, kv, kv))`, `out = LN2(a + FFN(a))`: the query reaches the output only through
-/// the attention weights (README section 8).
+/// the attention weights (README section 8). With `query_residual` (the lite),
+/// `a = LN1(q + MHA(q, kv, kv))`: with one context shared by every agent the attention weights
+/// would be the only agent-specific path.
 #[derive(Clone, Debug)]
 pub struct CrossTransformer<B: Backend> {
     pub cross_attention: MultiHeadAttention<B>,
     pub norm_1: LayerNorm<B>,
     pub norm_2: LayerNorm<B>,
     pub ffn: Ffn<B>,
+    pub query_residual: bool,
 }
 
 ptr_core::impl_module!(CrossTransformer {
@@ -80,6 +86,7 @@ impl<B: Backend> CrossTransformer<B> {
             norm_1: LayerNormConfig::new(w.d).init(device),
             norm_2: LayerNormConfig::new(w.d).init(device),
             ffn: Ffn::new(w.d, w.ffn, w.dropout, device, rng),
+            query_residual: w.query_residual,
         }
     }
 
@@ -91,6 +98,7 @@ impl<B: Backend> CrossTransformer<B> {
         mask: &BoolTensor<B, 2>,
     ) -> Tensor<B, 3> {
         let a = self.cross_attention.forward(q, kv, kv, Some(mask), false).0;
+        let a = if self.query_residual { a.add(q) } else { a };
         let a = self.norm_1.forward(&a);
         self.norm_2.forward(&self.ffn.forward(&a).add(&a))
     }

@@ -54,6 +54,10 @@ pub struct GameFormerConfig {
     /// agents (the lite), instead of the official pass per agent over its own map.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub shared_fusion: bool,
+    /// The decoder's CrossTransformers add their query to the attention output (the lite; the
+    /// official passes the query only through the attention weights).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub query_residual: bool,
     /// PTR's planning components (empty: GameFormer).
     #[serde(default, skip_serializing_if = "ComponentsConfig::is_empty")]
     pub components: ComponentsConfig,
@@ -75,6 +79,7 @@ impl GameFormerConfig {
             segment: 10,
             dropout: 0.1,
             shared_fusion: false,
+            query_residual: false,
             components: ComponentsConfig::default(),
         }
     }
@@ -89,6 +94,7 @@ impl GameFormerConfig {
             levels: 2,
             segment: 50,
             shared_fusion: true,
+            query_residual: true,
             ..Self::official()
         }
     }

@@ -102,6 +102,7 @@ impl<B: Backend> GameFormerDecoder<B> {
             heads: cfg.n_heads,
             ffn: cfg.d_ffn,
             dropout: cfg.dropout,
+            query_residual: cfg.query_residual,
         };
         let future_encoder = FutureEncoder::new(cfg.d_model, device, rng);
         GameFormerDecoder {

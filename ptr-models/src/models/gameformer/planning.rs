@@ -225,6 +225,7 @@ pub(crate) mod tests {
             segment: 10,
             dropout: 0.0,
             shared_fusion: true,
+            query_residual: true,
             components: ComponentsConfig::default(),
         };
         let feats = PlanningConfig {
@@ -451,4 +452,63 @@ pub(crate) mod tests {
 
     /// Trainable values of [`GameFormerConfig::lite`].
     const LITE_PARAMS: usize = 2_154_075;
+}
+
+#[cfg(test)]
+mod overfit {
+    use super::tests::{batch, small};
+    use super::*;
+    use crate::train::gameformer::{gameformer_loss, gameformer_output_lr_groups};
+    use crate::train::trainer::LrGroups;
+    use crate::train::TrainContext;
+    use ptr_backend_cpu::CpuBackend;
+    use ptr_core::autodiff::Autodiff;
+    use ptr_core::nn::AutodiffModule;
+    use ptr_core::optim::{AdamW, AdamWConfig};
+
+    /// The ego's best mode at the last level over 20 steps: its final-point error to the logged
+    /// future of sample 0.
+    fn ego_min_fde<Bk: Backend>(out: &GameFormerOutput<Bk>, gt: &[f64]) -> f64 {
+        let l = out.levels.last().expect("a level");
+        let [_, _, m, t, _] = l.interactions.dims();
+        let tr = l.interactions.to_vec_f64();
+        let g = (t - 1) * 5;
+        (0..m)
+            .map(|k| {
+                let i = (k * t + t - 1) * 4;
+                (tr[i] - gt[g]).hypot(tr[i + 1] - gt[g + 1])
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Trainability of the whole path (features, model, level-k loss, backward, AdamW with the
+    /// output lr groups): on one batch, the ego's 2 s endpoint (about 10 m ahead) is learnt to
+    /// under 0.5 m in 150 steps (measured 0.12 m; without the groups 7.1 m: the heads' scale).
+    #[test]
+    fn one_batch_is_learnt_with_the_output_lr_groups() {
+        type A = Autodiff<CpuBackend<f32>>;
+        let (cfg, feats) = small();
+        let mut m: super::super::GameFormer<A> =
+            cfg.init(&Default::default(), 2).unwrap().require_grad();
+        let b = batch(&feats, Command::Straight);
+        let gt = b.gt.to_f64();
+        let mut opt = AdamW::new(AdamWConfig::default());
+        let groups = gameformer_output_lr_groups(&cfg, 20.0);
+        let ctx = TrainContext::new(0, 0, 0, Some(150));
+        let (_, _, out) = gameformer_loss(&m, &b, &ctx);
+        let start = ego_min_fde(&out, &gt);
+        for _ in 0..150 {
+            let (total, _, _) = gameformer_loss(&m, &b, &ctx);
+            let grads = total.backward();
+            let snap = LrGroups::snapshot(&groups, &m);
+            opt.step(1e-3, &mut m, &grads);
+            snap.apply(&mut m);
+        }
+        let (_, _, out) = gameformer_loss(&m, &b, &ctx);
+        let end = ego_min_fde(&out, &gt);
+        assert!(
+            start > 5.0 && end < 0.5,
+            "ego min FDE {start:.2} -> {end:.2} m"
+        );
+    }
 }
