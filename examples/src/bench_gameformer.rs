@@ -6,6 +6,10 @@
 //! fixture the section reports `gameformer_skipped`. The official PyTorch code's times on this
 //! machine (issue 17: 1.24 s eval, 4.0-4.4 s training step at batch 4, 2 threads) are not
 //! re-measured here: its source is not in the project, so the bench prints ours only.
+//!
+//! GameFormer-lite (`GameFormerConfig::lite`, fresh seed-0 weights: the shapes, not the values,
+//! set the time) and PTR-GameFormer-lite run the same two measurements on the same inputs
+//! (`gameformer_lite_*`, `gameformer_ptr_lite_*`, with the ratio to the official config's time).
 
 use std::path::Path;
 use std::time::Instant;
@@ -14,6 +18,7 @@ use ptr_core::prelude::*;
 use ptr_core::record::read_safetensors;
 use ptr_models::models::gameformer::loss::level_k_loss;
 use ptr_models::models::gameformer::official::load_official_state_dict;
+use ptr_models::models::gameformer::planning::ptr_gameformer;
 use ptr_models::models::gameformer::{GameFormer, GameFormerConfig, GameFormerInput};
 use ptr_models::scenario::fixtures::require_fixture;
 
@@ -91,19 +96,59 @@ fn run<B: AutodiffBackend>() -> Result<Vec<(String, serde_json::Value)>, String>
         let _ = out.levels.last().map(|l| l.scores.to_vec_f64());
     });
 
-    let mut model = load::<B>(&weights)?.train().require_grad();
+    let model = load::<B>(&weights)?;
     let params = model.num_params();
-    let mut opt = AdamW::new(AdamWConfig::default());
-    let train_ms = median_ms(|| {
-        let out = model.forward(&input);
-        let loss = level_k_loss(&out.levels, &gt, None);
-        let grads = loss.total.backward();
-        opt.step(1e-4, &mut model, &grads);
-    });
-    Ok(vec![
+    let train_ms = train_step_ms(model, &input, &gt);
+    let mut out = vec![
         ("gameformer_batch".into(), batch.into()),
         ("gameformer_params".into(), params.into()),
         ("gameformer_eval_forward_ms".into(), eval_ms.into()),
         ("gameformer_train_step_ms".into(), train_ms.into()),
-    ])
+    ];
+    let lite = GameFormerConfig::lite();
+    for (name, cfg) in [("lite", lite.clone()), ("ptr_lite", ptr_gameformer(lite))] {
+        let m: GameFormer<B> = cfg.init(&device, 0).map_err(|e| e.to_string())?;
+        // The PTR variant's collision / dynamics terms are not in this step (they need the
+        // targets' validity): its time is the model's (commands, wider heads) with level_k_loss.
+        let params = m.num_params();
+        let eval = cfg
+            .init::<B::Inner>(&Default::default(), 0)
+            .map_err(|e| e.to_string())?
+            .eval();
+        let e_ms = median_ms(|| {
+            let o = eval.forward(&eval_input);
+            let _ = o.levels.last().map(|l| l.scores.to_vec_f64());
+        });
+        let t_ms = train_step_ms(m, &input, &gt);
+        out.extend([
+            (format!("gameformer_{name}_params"), params.into()),
+            (format!("gameformer_{name}_eval_forward_ms"), e_ms.into()),
+            (format!("gameformer_{name}_train_step_ms"), t_ms.into()),
+            (
+                format!("gameformer_{name}_eval_ratio"),
+                (e_ms / eval_ms).into(),
+            ),
+            (
+                format!("gameformer_{name}_train_ratio"),
+                (t_ms / train_ms).into(),
+            ),
+        ]);
+    }
+    Ok(out)
+}
+
+/// One training step (training-mode forward, `level_k_loss`, backward, AdamW at 1e-4), median.
+fn train_step_ms<B: AutodiffBackend>(
+    model: GameFormer<B>,
+    input: &GameFormerInput<B>,
+    gt: &Tensor<B, 4>,
+) -> f64 {
+    let mut model = model.train().require_grad();
+    let mut opt = AdamW::new(AdamWConfig::default());
+    median_ms(|| {
+        let out = model.forward(input);
+        let loss = level_k_loss(&out.levels, gt, None);
+        let grads = loss.total.backward();
+        opt.step(1e-4, &mut model, &grads);
+    })
 }
