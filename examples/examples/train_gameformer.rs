@@ -1,5 +1,5 @@
-//! Trains GameFormer-lite and PTR-GameFormer-lite (the lite with PTR's components:
-//! `models::gameformer::planning`) with the same data, budget and seed, and compares their
+//! Trains GameFormer-lite and PTR-GameFormer-lite (the lite with every PTR component: commands,
+//! reachable lanes, collision and dynamics losses; `models::gameformer::planning`) with the same data, budget and seed, and compares their
 //! open-loop planning with constant velocity and, with `--compare DIR...`, with MTR / PTR
 //! checkpoints in planning mode: one table like the paper's Table III (collision %, miss %,
 //! planning error at 1 / 3 / 5 s, neighbours' ADE / FDE), under the protocol of
@@ -31,7 +31,7 @@ use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
 use ptr_models::planning::CommandVisibility;
 use ptr_models::train::gameformer::{
     draw_gameformer_levels, evaluate_gameformer_planning, gameformer_output_lr_groups,
-    GameFormerSource,
+    GameFormerSource, LaneFeatures,
 };
 use ptr_models::train::planning_eval::{constant_velocity_planning, planning_headline};
 use ptr_models::train::{evaluate_planning, Trainer};
@@ -102,6 +102,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             sample: Default::default(),
             loader: recipe.loader_config(seed),
             visibility: cfg.components.commands().map(|_| schedule.clone()),
+            lanes: LaneFeatures::for_model(&cfg),
         };
         let mut trainer = match a.resume.as_ref().map(|d| d.join(name)) {
             Some(dir) => Trainer::resume(model, tcfg, &dir, &device)?,

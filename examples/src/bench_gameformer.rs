@@ -75,6 +75,7 @@ fn run<B: AutodiffBackend>() -> Result<Vec<(String, serde_json::Value)>, String>
         neighbors: first(&full.neighbors),
         map_lanes: first(&full.map_lanes),
         map_crosswalks: first(&full.map_crosswalks),
+        reachable_lanes: None,
     };
     let gt: Tensor<B, 4> = first(
         &file
@@ -90,6 +91,7 @@ fn run<B: AutodiffBackend>() -> Result<Vec<(String, serde_json::Value)>, String>
         neighbors: input.neighbors.inner(),
         map_lanes: input.map_lanes.inner(),
         map_crosswalks: input.map_crosswalks.inner(),
+        reachable_lanes: None,
     };
     let eval_ms = median_ms(|| {
         let out = eval.forward(&eval_input);

@@ -271,6 +271,7 @@ fn synthetic_input(b: usize, n: usize, t: usize) -> GameFormerInput<Cpu> {
         neighbors: Tensor::from_vec(nb, [b, n - 1, t, 9], &dev),
         map_lanes: Tensor::from_vec(lanes, [b, n, nl, p, 16], &dev),
         map_crosswalks: Tensor::from_vec(cws, [b, n, nc, p, 3], &dev),
+        reachable_lanes: None,
     }
 }
 
@@ -309,8 +310,24 @@ fn checkpoint_round_trip_small_config() {
         .unwrap()
         .eval();
     assert_eq!(back.config, ptr_lite);
-    let input = synthetic_input(2, 4, 5);
-    let (a, b) = (m.forward(&input), back.forward(&input));
+    let mut input = synthetic_input(2, 4, 5);
+    let e = m.try_forward(&input).unwrap_err().to_string();
+    assert!(e.contains("reachable_lanes"), "{e}");
+    // Three reachable lanes of 20 points per sample (the lane component's 9 channels).
+    use ptr_core::prelude::{BoolTensor, Tensor};
+    let dev = Default::default();
+    let lanes: Vec<f32> = (0..2 * 3 * 20 * 9)
+        .map(|i| ((i % 17) as f32 - 8.0) * 0.5)
+        .collect();
+    input.reachable_lanes = Some((
+        Tensor::from_vec(lanes, [2, 3, 20, 9], &dev),
+        BoolTensor::from_vec(vec![true; 2 * 3 * 20], [2, 3, 20], &dev),
+        Tensor::zeros([2, 3, 3], &dev),
+    ));
+    let (a, b) = (
+        m.try_forward(&input).unwrap(),
+        back.try_forward(&input).unwrap(),
+    );
     for (x, y) in a.levels.iter().zip(&b.levels) {
         assert_eq!(x.interactions.to_vec_f32(), y.interactions.to_vec_f32());
         assert_eq!(

@@ -17,15 +17,22 @@ use ptr_models::planning::CommandVisibility;
 use ptr_models::scenario::synth::{generate_dataset, SynthConfig};
 use ptr_models::scenario::Scenario;
 use ptr_models::train::gameformer::{
-    evaluate_gameformer_planning, gameformer_output_lr_groups, GameFormerSource,
+    evaluate_gameformer_planning, gameformer_output_lr_groups, GameFormerSource, LaneFeatures,
 };
 use ptr_models::train::planning_eval::constant_velocity_planning;
 use ptr_models::train::{Trainer, TrainerConfig};
 
 type B = CpuAutodiff<f32>;
 
-fn source(scenes: Vec<Scenario>, feats: PlanningConfig, bs: usize, seed: u64) -> GameFormerSource {
+fn source(
+    scenes: Vec<Scenario>,
+    feats: PlanningConfig,
+    cfg: &GameFormerConfig,
+    bs: usize,
+    seed: u64,
+) -> GameFormerSource {
     GameFormerSource {
+        lanes: LaneFeatures::for_model(cfg),
         scenarios: Arc::new(scenes),
         sample: Arc::new(feats),
         loader: LoaderConfig {
@@ -65,7 +72,7 @@ fn small() -> (GameFormerConfig, PlanningConfig) {
     (cfg, feats)
 }
 
-/// PTR-GameFormer (commands, collision, dynamics; dropout on) trained 6 steps, and trained 4
+/// PTR-GameFormer (commands, reachable lanes, collision, dynamics; dropout on) trained 6 steps, and trained 4
 /// steps then resumed from its checkpoint by a model of another init seed: the last 2 losses
 /// are identical, so the resumed run sees the same batches, command draws, dropout masks and
 /// curriculum weights.
@@ -87,7 +94,7 @@ fn resume_continues_with_identical_losses() {
         ..TrainerConfig::default()
     };
     let (full_tmp, part_tmp) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let src = || source(scenes.clone(), feats.clone(), 2, 9);
+    let src = || source(scenes.clone(), feats.clone(), &cfg, 2, 9);
     let mut full =
         Trainer::new(cfg.init::<B>(&dev, 2).unwrap(), tcfg(full_tmp.path(), None)).unwrap();
     full.fit(&src(), &mut |_, _| Ok(BTreeMap::new())).unwrap();
@@ -159,7 +166,7 @@ fn training_cuts_the_planning_error() {
         ..TrainerConfig::default()
     };
     let mut trainer = Trainer::new(model, tcfg).unwrap();
-    let src = source(train.to_vec(), PlanningConfig::default(), 4, 1);
+    let src = source(train.to_vec(), PlanningConfig::default(), &cfg, 4, 1);
     trainer.fit(&src, &mut |_, _| Ok(BTreeMap::new())).unwrap();
     let after = evaluate_gameformer_planning(&trainer.model, val, 8).report;
     let cv = constant_velocity_planning(val).report;

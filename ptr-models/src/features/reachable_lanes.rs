@@ -359,6 +359,20 @@ pub fn reachable_lanes(
     cmd_cfg: &CommandConfig,
 ) -> ReachableLanes {
     let cur = scenario.current_time_index.max(0) as usize;
+    reachable_lanes_at(scenario, cur, graph, track, command, cfg, cmd_cfg)
+}
+
+/// [`reachable_lanes`] at step `cur` instead of the scenario's current step (planning samples at
+/// several steps of one scene).
+pub fn reachable_lanes_at(
+    scenario: &Scenario,
+    cur: usize,
+    graph: &LaneGraph,
+    track: usize,
+    command: Option<Command>,
+    cfg: &ReachableLaneConfig,
+    cmd_cfg: &CommandConfig,
+) -> ReachableLanes {
     let Some(st) = scenario
         .tracks
         .get(track)

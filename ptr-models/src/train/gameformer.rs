@@ -26,6 +26,9 @@ use super::trainer::TrainModel;
 use crate::features::batch::{batch_rng, epoch_batches, LoaderConfig, PrefetchLoader};
 use crate::features::commands::{command_from_future, FutureState};
 use crate::features::planning_sample::{build_planning_sample, PlanningConfig, PlanningSample};
+use crate::features::reachable_lanes::{
+    reachable_lanes_at, ReachableLaneConfig, ReachableLanes, LANE_FEATURE_DIM,
+};
 use crate::features::Command;
 use crate::metrics::planning::{
     evaluate_instance, scenario_instance, select_agents, PlanningAccumulator, PLAN_STEPS,
@@ -52,6 +55,96 @@ pub struct GameFormerBatch {
     pub commands: Vec<Command>,
     /// `B * N` agent types.
     pub types: Vec<crate::scenario::ObjectType>,
+    /// The egos' reachable lanes, when the model has the lane component.
+    pub lanes: Option<EgoLanes>,
+}
+
+/// The egos' reachable lanes of a batch, padded to the most lanes of a sample (at least 1):
+/// `[B, Nl, P, 9]`, mask `[B, Nl, P]` (1 / 0), centers `[B, Nl, 3]`, ego frame.
+#[derive(Clone, Debug)]
+pub struct EgoLanes {
+    pub polylines: HostTensor,
+    pub mask: HostTensor,
+    pub center: HostTensor,
+}
+
+impl EgoLanes {
+    pub fn stack(lanes: &[ReachableLanes]) -> Self {
+        let nl = lanes.iter().map(|l| l.len()).max().unwrap_or(0).max(1);
+        let p = lanes.first().map_or(1, |l| l.polylines.shape[1]);
+        let c = LANE_FEATURE_DIM;
+        let (mut poly, mut mask, mut center) = (Vec::new(), Vec::new(), Vec::new());
+        for l in lanes {
+            let pad = nl - l.len();
+            poly.extend(
+                l.polylines
+                    .data
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0.0, pad * p * c)),
+            );
+            mask.extend(
+                l.mask
+                    .data
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0.0, pad * p)),
+            );
+            center.extend(
+                l.center
+                    .data
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat_n(0.0, pad * 3)),
+            );
+        }
+        let b = lanes.len();
+        EgoLanes {
+            polylines: HostTensor::f32(vec![b, nl, p, c], poly),
+            mask: HostTensor::f32(vec![b, nl, p], mask),
+            center: HostTensor::f32(vec![b, nl, 3], center),
+        }
+    }
+}
+
+/// What the lane component needs of the features: the lane search and whether the ego's
+/// command filters its lanes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LaneFeatures {
+    pub search: ReachableLaneConfig,
+    pub filter_by_command: bool,
+}
+
+impl LaneFeatures {
+    /// The lane features `cfg`'s components read (None: no lane component).
+    pub fn for_model(cfg: &crate::models::gameformer::GameFormerConfig) -> Option<Self> {
+        cfg.components.reachable_lanes().map(|r| LaneFeatures {
+            search: ReachableLaneConfig::default(),
+            filter_by_command: r.filter_by_command,
+        })
+    }
+
+    /// The ego's reachable lanes at the sample's step (filtered by its command, which the ego
+    /// always sees).
+    pub fn ego_lanes(
+        &self,
+        scenario: &Scenario,
+        s: &PlanningSample,
+        cfg: &PlanningConfig,
+    ) -> ReachableLanes {
+        let graph = crate::features::lane_graph::LaneGraph::new(scenario);
+        let sdc = s.track_indices[0].unwrap_or(0);
+        let cmd = self.filter_by_command.then_some(s.ego_command);
+        reachable_lanes_at(
+            scenario,
+            s.timestep,
+            &graph,
+            sdc,
+            cmd,
+            &self.search,
+            &cfg.commands,
+        )
+    }
 }
 
 impl GameFormerBatch {
@@ -69,6 +162,14 @@ impl GameFormerBatch {
             neighbors: self.neighbors.to_tensor(device),
             map_lanes: self.map_lanes.to_tensor(device),
             map_crosswalks: self.map_crosswalks.to_tensor(device),
+            reachable_lanes: self.lanes.as_ref().map(|l| {
+                let mask: Tensor<B, 3> = l.mask.to_tensor(device);
+                (
+                    l.polylines.to_tensor(device),
+                    mask.greater_elem(0.5),
+                    l.center.to_tensor(device),
+                )
+            }),
         }
     }
 
@@ -143,8 +244,12 @@ fn clamp_types(t: &mut HostTensor) {
     }
 }
 
-/// Stacks samples (non-empty) with their commands (`B * N`).
-pub fn collate_planning(samples: &[PlanningSample], commands: Vec<Command>) -> GameFormerBatch {
+/// Stacks samples (non-empty) with their commands (`B * N`) and the egos' lanes.
+pub fn collate_planning(
+    samples: &[PlanningSample],
+    commands: Vec<Command>,
+    lanes: Option<&[ReachableLanes]>,
+) -> GameFormerBatch {
     let mut neighbors = stack(samples, |s| &s.neighbors);
     clamp_types(&mut neighbors);
     let n = samples[0].gt_future_states.shape[0];
@@ -171,6 +276,7 @@ pub fn collate_planning(samples: &[PlanningSample], commands: Vec<Command>) -> G
         gt_valid: stack(samples, |s| &s.gt_future_mask),
         commands,
         types,
+        lanes: lanes.map(EgoLanes::stack),
     }
 }
 
@@ -269,13 +375,15 @@ pub struct GameFormerSource {
     /// The neighbours' command visibility over training (None: every command Unknown but the
     /// ego's).
     pub visibility: Option<CommandVisibility>,
+    /// The egos' reachable lanes (the lane component's input).
+    pub lanes: Option<LaneFeatures>,
 }
 
 /// The batch `b` of `epoch` (scenes `idx`) with neighbour commands visible with probability
 /// `visible`.
 pub fn make_planning_batch(
     scenarios: &[Scenario],
-    cfg: &PlanningConfig,
+    (cfg, lane_cfg): (&PlanningConfig, Option<&LaneFeatures>),
     idx: &[usize],
     visible: f64,
     seed: u64,
@@ -283,6 +391,7 @@ pub fn make_planning_batch(
 ) -> Result<Loaded<GameFormerBatch>, GameFormerBatchError> {
     let mut rng = batch_rng(seed, epoch, b);
     let (mut samples, mut commands, mut skipped) = (Vec::new(), Vec::new(), Vec::new());
+    let mut lanes = Vec::new();
     for &i in idx {
         let s = &scenarios[i];
         let len = s.tracks.first().map_or(0, |t| t.states.len());
@@ -299,6 +408,9 @@ pub fn make_planning_batch(
         match built {
             Ok(x) => {
                 commands.extend(sample_commands(&x, cfg, visible, &mut rng));
+                if let Some(l) = lane_cfg {
+                    lanes.push(l.ego_lanes(s, &x, cfg));
+                }
                 samples.push(x);
             }
             Err(reason) => skipped.push(SkippedScene {
@@ -315,7 +427,7 @@ pub fn make_planning_batch(
         });
     }
     Ok(Loaded {
-        batch: collate_planning(&samples, commands),
+        batch: collate_planning(&samples, commands, lane_cfg.map(|_| &lanes[..])),
         skipped,
     })
 }
@@ -347,11 +459,15 @@ impl BatchSource<GameFormerBatch> for GameFormerSource {
             self.sample.clone(),
             self.loader.seed,
         );
+        let lanes = self.lanes.clone();
         Box::new(PrefetchLoader::new(
             rest.len(),
             self.loader.workers,
             self.loader.prefetch,
-            move |i| make_planning_batch(&sc, &cfg, &rest[i], visible[i], seed, (epoch, start + i)),
+            move |i| {
+                let feats = (&*cfg, lanes.as_ref());
+                make_planning_batch(&sc, feats, &rest[i], visible[i], seed, (epoch, start + i))
+            },
         ))
     }
 }
@@ -385,15 +501,20 @@ pub fn evaluate_gameformer_planning<B: Backend>(
     m.set_training(false);
     let device = module_device(&m);
     let cfg = PlanningConfig::default();
+    let lane_cfg = LaneFeatures::for_model(&m.config);
     let (views, mut skipped) = planning_views(scenarios);
     let mut acc = PlanningAccumulator::default();
     let mut rng = StdRng::seed_from_u64(0);
     for chunk in views.chunks(batch_size.max(1)) {
         let (mut samples, mut commands, mut kept) = (Vec::new(), Vec::new(), Vec::new());
+        let mut lanes = Vec::new();
         for (si, t, view) in chunk {
             match build_planning_sample(&scenarios[*si], *t, &cfg) {
                 Ok(s) => {
                     commands.extend(sample_commands(&s, &cfg, 0.0, &mut rng));
+                    if let Some(l) = &lane_cfg {
+                        lanes.push(l.ego_lanes(&scenarios[*si], &s, &cfg));
+                    }
                     samples.push(s);
                     kept.push((*si, *t, view.scenario_id.clone()));
                 }
@@ -406,7 +527,7 @@ pub fn evaluate_gameformer_planning<B: Backend>(
         if samples.is_empty() {
             continue;
         }
-        let batch = collate_planning(&samples, commands);
+        let batch = collate_planning(&samples, commands, lane_cfg.as_ref().map(|_| &lanes[..]));
         let out = no_grad(|| m.forward_agents(&batch.input::<B>(&device), Some(&batch.agents())));
         let last = out.levels.last().expect("level 0 exists");
         let [_, n, modes, t, _] = last.interactions.dims();
@@ -474,7 +595,8 @@ pub fn draw_gameformer_levels<B: Backend>(
     let cfg = PlanningConfig::default();
     let s = build_planning_sample(&view, t, &cfg).map_err(|e| not(e.to_string()))?;
     let commands = sample_commands(&s, &cfg, 0.0, &mut StdRng::seed_from_u64(0));
-    let batch = collate_planning(std::slice::from_ref(&s), commands);
+    let lanes = LaneFeatures::for_model(&model.config).map(|l| vec![l.ego_lanes(scene, &s, &cfg)]);
+    let batch = collate_planning(std::slice::from_ref(&s), commands, lanes.as_deref());
     let mut m = model.clone();
     m.set_training(false);
     let device = module_device(&m);
@@ -597,7 +719,8 @@ mod tests {
 
     /// A scene too short for a planning sample is dropped from its batch and named; a batch of
     /// only such scenes is an error naming the batch and the scene. Batches are deterministic in
-    /// (seed, epoch, batch), and the ego's command is always visible.
+    /// (seed, epoch, batch), the ego's command is always visible, and the egos' lanes come with
+    /// the samples when the model reads them.
     #[test]
     fn batches_drop_short_scenes_and_repeat_exactly() {
         use crate::scenario::synth::{generate_dataset, SynthConfig};
@@ -606,14 +729,21 @@ mod tests {
             t.states.truncate(30);
         }
         let cfg = PlanningConfig::default();
-        let b = make_planning_batch(&scenes, &cfg, &[0, 1], 1.0, 0, (0, 0)).unwrap();
+        let lanes = LaneFeatures::for_model(&ptr_gameformer(GameFormerConfig::lite())).unwrap();
+        let feats = (&cfg, Some(&lanes));
+        let b = make_planning_batch(&scenes, feats, &[0, 1], 1.0, 0, (0, 0)).unwrap();
         assert_eq!(b.batch.len(), 1);
+        let l = b.batch.lanes.as_ref().expect("the egos' lanes");
+        assert_eq!(
+            (l.polylines.shape[0], l.polylines.shape[3]),
+            (1, LANE_FEATURE_DIM)
+        );
         assert_eq!(b.skipped[0].scenario_id, scenes[1].scenario_id);
-        let again = make_planning_batch(&scenes, &cfg, &[0, 1], 1.0, 0, (0, 0)).unwrap();
+        let again = make_planning_batch(&scenes, feats, &[0, 1], 1.0, 0, (0, 0)).unwrap();
         assert_eq!(b.batch.ids, again.batch.ids);
         assert_eq!(b.batch.gt, again.batch.gt);
         assert_ne!(b.batch.commands[0], Command::Unknown);
-        let e = make_planning_batch(&scenes, &cfg, &[1], 1.0, 0, (3, 7)).unwrap_err();
+        let e = make_planning_batch(&scenes, (&cfg, None), &[1], 1.0, 0, (3, 7)).unwrap_err();
         let msg = e.to_string();
         assert!(msg.contains("batch 7") && msg.contains("epoch 3"), "{msg}");
         assert!(msg.contains(&scenes[1].scenario_id), "{msg}");

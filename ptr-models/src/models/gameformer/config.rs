@@ -12,9 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::planning::{
-    CommandStrategy, ComponentConfig, ComponentsConfig, ModelWidths, PolylineShape,
-};
+use crate::planning::{CommandStrategy, ComponentsConfig, ModelWidths, PolylineShape};
 
 /// A config that cannot build a model; names the field.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -170,19 +168,6 @@ impl GameFormerConfig {
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", &self.dropout, "must be in [0, 1)");
-        }
-        if self
-            .components
-            .0
-            .iter()
-            .any(|c| matches!(c, ComponentConfig::ReachableLanes(_)))
-        {
-            return bad(
-                "components",
-                &"reachable_lanes",
-                "reachable lanes are not wired into GameFormer yet (commands, collision and \
-                 dynamics are)",
-            );
         }
         if let Some(c) = self.components.commands() {
             if c.strategy == CommandStrategy::OneHot {

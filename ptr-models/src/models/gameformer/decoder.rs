@@ -20,14 +20,15 @@
 //! `center_feature`, and each GMM head emits the components' extra channels after the 4 of each
 //! step ([`Level::extra`]). With no component the expressions are the official ones.
 
-use ptr_core::nn::{Embedding, EmbeddingConfig};
+use ptr_core::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig};
 use ptr_core::prelude::*;
 use rand::rngs::StdRng;
 
 use super::blocks::{CrossTransformer, FutureEncoder, GmmPredictor, SelfTransformer, Widths};
 use super::config::GameFormerConfig;
 use super::encoder::Encoded;
-use crate::planning::{CenterAgents, Components, PlanningComponent, QueryInit};
+use super::planning::DecodedAgents;
+use crate::planning::{BranchQuery, Components, PlanningComponent, QueryInit};
 
 #[derive(Clone, Debug)]
 pub struct InitialDecoder<B: Backend> {
@@ -87,12 +88,16 @@ pub struct GameFormerDecoder<B: Backend> {
     pub future_len: usize,
     /// Extra head channels per step (the planning components').
     pub extra_channels: usize,
+    /// Per level, the projection of the components' decoder branch (the reachable-lane
+    /// cross-attention) to `d`, added to the ego's queries (empty: no branch).
+    pub branch_proj: Vec<Linear<B>>,
 }
 
 ptr_core::impl_module!(GameFormerDecoder {
     initial_stage,
     interaction_stage,
-    future_encoder
+    future_encoder,
+    branch_proj
 });
 
 impl<B: Backend> GameFormerDecoder<B> {
@@ -124,7 +129,53 @@ impl<B: Backend> GameFormerDecoder<B> {
             future_encoder,
             future_len: cfg.future_len,
             extra_channels: extra,
+            branch_proj: Vec::new(),
         }
+    }
+
+    /// One `width -> d` projection per level for a components' branch of `width` (0: none).
+    pub fn add_branch_projections(
+        &mut self,
+        width: usize,
+        cfg: &GameFormerConfig,
+        device: &B::Device,
+        rng: &mut StdRng,
+    ) {
+        if width > 0 {
+            self.branch_proj = (0..=cfg.levels)
+                .map(|_| LinearConfig::new(width, cfg.d_model).init(device, rng))
+                .collect();
+        }
+    }
+
+    /// The components' branch at `level` for the ego's queries `q [B, N, M, d]` (row 0 of each
+    /// sample) around `center [B, M, 2]` (the previous level's ego endpoints; 0 at level 0),
+    /// projected and placed on the ego rows `[B, N, M, d]`; None without a branch.
+    fn branch(
+        &self,
+        level: usize,
+        q: &Tensor<B, 4>,
+        center: &Tensor<B, 3>,
+        enc: &Encoded<B>,
+        components: &Components<B>,
+        egos: &DecodedAgents,
+    ) -> Option<Tensor<B, 4>> {
+        let proj = self.branch_proj.get(level)?;
+        let [b, n, m, d] = q.dims();
+        let ego: Tensor<B, 3> = q.narrow(1, 0, 1).reshape([b, m, d]);
+        let out = components.branch(&BranchQuery {
+            layer: level,
+            content: &ego,
+            query_pos: &ego.zeros_like(),
+            dynamic_center: center,
+            tokens: &enc.component_tokens,
+            center: egos.center(),
+        })?;
+        let p: Tensor<B, 4> = proj.forward(&out).reshape([b, 1, m, d]);
+        Some(Tensor::cat(
+            &[p, Tensor::zeros([b, n - 1, m, d], &q.device())],
+            1,
+        ))
     }
 
     /// The GMM head's `[B*N, M, T*(4+e)]` as `[B, N, M, T, 4]` with the current (x, y) added to
@@ -152,14 +203,15 @@ impl<B: Backend> GameFormerDecoder<B> {
         self.forward_with(enc, &Components::default(), None)
     }
 
-    /// Every level with the planning components; `center` names the `B * N` decoded agents (row
+    /// Every level with the planning components; `decoded` names the `B * N` decoded agents (row
     /// `b * N + i`: agent i of sample b), needed when `components` is not empty.
     pub fn forward_with(
         &self,
         enc: &Encoded<B>,
         components: &Components<B>,
-        center: Option<&CenterAgents<'_>>,
+        decoded: Option<&DecodedAgents>,
     ) -> Vec<Level<B>> {
+        let egos = decoded.map(DecodedAgents::egos);
         let [b, n, k, d] = enc.encodings.dims();
         let device = enc.encodings.device();
         let cur = enc.current.narrow(1, 0, n);
@@ -188,7 +240,8 @@ impl<B: Backend> GameFormerDecoder<B> {
             .narrow(0, 0, n)
             .reshape([1, n, 1, d]);
         let mut embedded: Tensor<B, 4> = modes + agents;
-        if let (false, Some(c)) = (components.is_empty(), center) {
+        if let (false, Some(a)) = (components.is_empty(), decoded) {
+            let c = &a.center();
             let f = components.center_feature(own.reshape([b * n, d]), c);
             own = f.reshape([b, n, d]);
             let content: Tensor<B, 3> = embedded.expand([b, n, m, d]).reshape([b * n, m, d]);
@@ -196,7 +249,13 @@ impl<B: Backend> GameFormerDecoder<B> {
             let init = components.init_queries(QueryInit { content, anchors }, c);
             embedded = init.content.reshape([b, n, m, d]);
         }
-        let query = own.reshape([b, n, 1, d]) + embedded;
+        let mut query = own.reshape([b, n, 1, d]) + embedded;
+        if let Some(e) = &egos {
+            let zero = Tensor::zeros([b, m, 2], &device);
+            if let Some(x) = self.branch(0, &query, &zero, enc, components, e) {
+                query = query.add(&x);
+            }
+        }
         let content = init
             .query_encoder
             .forward(&query.reshape([b * n, m, d]), &kv, &kv_mask);
@@ -225,7 +284,7 @@ impl<B: Backend> GameFormerDecoder<B> {
             .or(&eye.expand([b, n, n]));
         let mask = BoolTensor::cat(&[inter_mask, enc.masks.clone()], 2).reshape([b * n, n + k]);
 
-        for stage in &self.interaction_stage {
+        for (level, stage) in self.interaction_stage.iter().enumerate() {
             let prev = levels.last().expect("level 0 exists");
             let fut = self
                 .future_encoder
@@ -241,7 +300,21 @@ impl<B: Backend> GameFormerDecoder<B> {
                 2,
             )
             .reshape([b * n, n + k, d]);
-            let q = prev.content.add(&fut).reshape([b * n, m, d]);
+            let mut q = prev.content.add(&fut);
+            if let Some(e) = &egos {
+                let t = self.future_len;
+                let end: Tensor<B, 3> = prev
+                    .interactions
+                    .narrow(1, 0, 1)
+                    .narrow(3, t - 1, 1)
+                    .narrow(4, 0, 2)
+                    .reshape([b, m, 2])
+                    .detach();
+                if let Some(x) = self.branch(level + 1, &q, &end, enc, components, e) {
+                    q = q.add(&x);
+                }
+            }
+            let q = q.reshape([b * n, m, d]);
             let content = stage.query_encoder.forward(&q, &ctx, &mask);
             let (raw, scores) = stage.decoder.forward(&content);
             let (interactions, extra) = self.trajectories(raw, &cur);

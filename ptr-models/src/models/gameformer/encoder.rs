@@ -28,7 +28,9 @@ use rand::rngs::StdRng;
 
 use super::config::GameFormerConfig;
 use super::input::GameFormerInput;
+use super::planning::DecodedAgents;
 use super::seq::{Act, Seq};
+use crate::planning::{ComponentInputs, Components, PlanningComponent, TokenSet};
 
 /// LSTM over `(x, y, h, vx, vy, L, W, H)` + `type_emb[type at the last step]`.
 #[derive(Clone, Debug)]
@@ -252,6 +254,9 @@ pub struct Encoded<B: Backend> {
     pub actor_mask: BoolTensor<B, 2>,
     /// Every actor's last history step `[B, A, 9]` (the decoder's current states).
     pub current: Tensor<B, 3>,
+    /// The planning components' token sets after the fusion pass (the ego's context), in the
+    /// components' order; their tokens are the last of `encodings` (empty: none).
+    pub component_tokens: Vec<TokenSet<B>>,
 }
 
 #[derive(Clone, Debug)]
@@ -298,6 +303,18 @@ impl<B: Backend> GameFormerEncoder<B> {
     }
 
     pub fn forward(&self, input: &GameFormerInput<B>) -> Encoded<B> {
+        self.forward_with(input, &Components::default(), None)
+    }
+
+    /// The encoder with the planning components' token sets (the ego's reachable lanes) joining
+    /// the fusion pass after the map tokens: every agent's context in the per-agent passes, the
+    /// one shared context in the lite. `agents` is needed when a component has token sets.
+    pub fn forward_with(
+        &self,
+        input: &GameFormerInput<B>,
+        components: &Components<B>,
+        agents: Option<&DecodedAgents>,
+    ) -> Encoded<B> {
         let [b, t, c] = input.ego.dims();
         let nb = input.neighbors.dims()[1];
         let a = nb + 1;
@@ -369,6 +386,35 @@ impl<B: Backend> GameFormerEncoder<B> {
             let mask = BoolTensor::cat(&[am.reshape([b * n, a]), lanes_mask, cws_mask], 1);
             (tokens, mask, a + sl + sc)
         };
+        // The components' token sets (one row per sample: the ego's) after the map tokens.
+        let egos = agents.map(DecodedAgents::egos);
+        let sets = match (&egos, components.num_token_sets()) {
+            (Some(e), s) if s > 0 => components.token_sets(&ComponentInputs {
+                center: e.center(),
+                num_agents: a,
+                history_steps: t,
+                reachable_lanes: input.reachable_lanes.as_ref().map(|(l, m, c)| (l, m, c)),
+                device: &input.ego.device(),
+            }),
+            _ => Vec::new(),
+        };
+        let (mut tokens, mut mask, mut k) = (tokens, mask, k);
+        let mut offsets = Vec::with_capacity(sets.len());
+        for set in &sets {
+            let nl = set.feature.dims()[1];
+            let pad = set.valid.not();
+            let (f, m) = if self.shared_fusion {
+                (set.feature.clone(), pad)
+            } else {
+                let f: Tensor<B, 4> = set.feature.reshape([b, 1, nl, d]).expand([b, n, nl, d]);
+                let m: BoolTensor<B, 3> = pad.reshape([b, 1, nl]).expand([b, n, nl]);
+                (f.reshape([b * n, nl, d]), m.reshape([b * n, nl]))
+            };
+            tokens = Tensor::cat(&[tokens, f], 1);
+            mask = BoolTensor::cat(&[mask, m], 1);
+            offsets.push((k, nl));
+            k += nl;
+        }
         // Every decoded agent's view `[B, N, K, d]` of the pass output.
         let per_agent = |x: Tensor<B, 3>| -> Tensor<B, 4> {
             if self.shared_fusion {
@@ -391,7 +437,19 @@ impl<B: Backend> GameFormerEncoder<B> {
             }
         }
         let layer0 = layer0.unwrap_or_else(|| x.clone());
+        let component_tokens = sets
+            .into_iter()
+            .zip(offsets)
+            .map(|(set, (o, nl))| {
+                let all: Tensor<B, 4> = x.reshape([b, x.dims()[0] / b, k, d]);
+                TokenSet {
+                    feature: all.narrow(1, 0, 1).narrow(2, o, nl).reshape([b, nl, d]),
+                    ..set
+                }
+            })
+            .collect();
         Encoded {
+            component_tokens,
             ego_lstm_out: ego_out,
             actor_lstm_out,
             encoded_actors,

@@ -31,13 +31,16 @@ pub enum GameFormerInputError {
     },
 }
 
-/// The four tensors the model reads (`input.ref_line` is ignored by the official model).
+/// The four tensors the model reads (`input.ref_line` is ignored by the official model), and the
+/// ego's reachable lanes for PTR's lane component (`[B, Nl, P, 9]`, mask `[B, Nl, P]`, centers
+/// `[B, Nl, 3]`, ego frame; None without it).
 #[derive(Clone, Debug)]
 pub struct GameFormerInput<B: Backend> {
     pub ego: Tensor<B, 3>,
     pub neighbors: Tensor<B, 4>,
     pub map_lanes: Tensor<B, 5>,
     pub map_crosswalks: Tensor<B, 5>,
+    pub reachable_lanes: Option<(Tensor<B, 4>, BoolTensor<B, 3>, Tensor<B, 3>)>,
 }
 
 struct Reader<'a> {
@@ -135,6 +138,7 @@ impl<B: Backend> GameFormerInput<B> {
             neighbors: nb.to_tensor(device),
             map_lanes: lanes.to_tensor(device),
             map_crosswalks: cws.to_tensor(device),
+            reachable_lanes: None,
         })
     }
 

@@ -33,7 +33,10 @@ pub use encoder::{Encoded, GameFormerEncoder};
 pub use input::{GameFormerInput, GameFormerInputError};
 pub use planning::DecodedAgents;
 
-use crate::planning::Components;
+use crate::planning::{Components, PlanningComponent};
+
+/// Mixed into the model seed for the components' own RNG stream.
+const COMPONENT_SEED: u64 = 0x5052_5452_434f_4d50;
 
 use ptr_core::prelude::*;
 use rand::rngs::StdRng;
@@ -48,6 +51,11 @@ pub enum GameFormerShapeError {
         got: usize,
         want: usize,
     },
+    #[error(
+        "GameFormer: the model has the reachable-lane component but the input has no \
+         `reachable_lanes` (build batches with train::gameformer::LaneFeatures)"
+    )]
+    MissingLanes,
 }
 
 /// The model: `encoder.*` and `decoder.*` as in the official state_dict, and the planning
@@ -81,15 +89,18 @@ impl GameFormerConfig {
         seed: u64,
     ) -> Result<GameFormer<B>, GameFormerConfigError> {
         self.validate()?;
-        let mut rng = StdRng::seed_from_u64(seed);
-        let extra = self.components.0.iter().map(|c| c.head_channels()).sum();
-        // Components draw after the base model, so a config without them has GameFormer's weights.
-        let encoder = GameFormerEncoder::new(self, device, &mut rng);
-        let decoder = GameFormerDecoder::new(self, extra, device, &mut rng);
-        let components = self
+        // Components draw from their own stream, so the base weights are GameFormer's whatever
+        // components are on (and the adapter's branch projections come after them).
+        let mut own = StdRng::seed_from_u64(seed ^ COMPONENT_SEED);
+        let components: Components<B> = self
             .components
-            .init(&self.model_widths(), device, &mut rng)
+            .init(&self.model_widths(), device, &mut own)
             .map_err(|e| GameFormerConfigError::Component(e.to_string()))?;
+        let mut rng = StdRng::seed_from_u64(seed);
+        let extra = components.head_channels();
+        let encoder = GameFormerEncoder::new(self, device, &mut rng);
+        let mut decoder = GameFormerDecoder::new(self, extra, device, &mut rng);
+        decoder.add_branch_projections(components.branch_width(), self, device, &mut own);
         Ok(GameFormer {
             encoder,
             decoder,
@@ -115,6 +126,9 @@ impl<B: Backend> GameFormer<B> {
         let lane_points = input.map_lanes.dims()[3];
         if lane_points != c.map_points {
             return bad("the number of points per lane", lane_points, c.map_points);
+        }
+        if self.config.components.reachable_lanes().is_some() && input.reachable_lanes.is_none() {
+            return Err(GameFormerShapeError::MissingLanes);
         }
         let cw_points = input.map_crosswalks.dims()[3];
         if !cw_points.is_multiple_of(c.segment) || cw_points == 0 {
@@ -148,8 +162,8 @@ impl<B: Backend> GameFormer<B> {
         input: &GameFormerInput<B>,
         agents: Option<&DecodedAgents>,
     ) -> GameFormerOutput<B> {
-        let encoded = self.encoder.forward(input);
         if self.components.is_empty() {
+            let encoded = self.encoder.forward(input);
             let levels = self.decoder.forward(&encoded);
             return GameFormerOutput { encoded, levels };
         }
@@ -157,13 +171,16 @@ impl<B: Backend> GameFormer<B> {
         let agents = match agents {
             Some(a) => a,
             None => {
-                own = DecodedAgents::from_current(&encoded.current, self.config.agents());
+                own = DecodedAgents::from_input(input, self.config.agents());
                 &own
             }
         };
+        let encoded = self
+            .encoder
+            .forward_with(input, &self.components, Some(agents));
         let levels = self
             .decoder
-            .forward_with(&encoded, &self.components, Some(&agents.center()));
+            .forward_with(&encoded, &self.components, Some(agents));
         GameFormerOutput { encoded, levels }
     }
 

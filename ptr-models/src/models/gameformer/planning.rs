@@ -17,7 +17,12 @@
 //!   level 0..=K, in the ego frame (the agent frame of the ego, so the components' "center agent"
 //!   frame); the other agents are the decoded neighbours with their logged futures. Dynamics
 //!   reads 2 extra channels (yaw, speed) per step from every level's GMM head.
-//! - **reachable lanes** (token sets, a decoder branch): not wired yet (a config error).
+//! - **reachable lanes** (`token_sets`, `branch`): the ego's reachable lanes (filtered by its
+//!   command) are encoded by the component's PointNet and join the fusion pass after the map
+//!   tokens (every agent's context, or the lite's one shared context); at every level the
+//!   component's lane cross-attention reads them for the ego's M queries (around the previous
+//!   level's ego endpoints), and a per-level projection `decoder.branch_proj.{k}` adds its output
+//!   to the ego's queries before the CrossTransformer (GameFormer has no fusion MLP to join).
 //! - The curriculum (loss weights over training progress) and the command-masking schedule are
 //!   the components' and the data's, unchanged: the ego keeps its command, the neighbours' own
 //!   commands are visible with the scheduled probability (`train::gameformer`).
@@ -30,12 +35,12 @@ use crate::features::Command;
 use crate::models::ptr::LOSS_CURRICULUM_START;
 use crate::planning::{
     CenterAgents, CollisionConfig, CommandsConfig, ComponentConfig, ComponentsConfig,
-    DynamicsConfig, LossView, LossWeight,
+    DynamicsConfig, LossView, LossWeight, ReachableLanesConfig,
 };
 use crate::scenario::ObjectType;
 
-/// `base` with PTR's components that GameFormer takes (module docs): Preset commands without
-/// command points, the collision and dynamics losses at the paper's weight 0.5 from 10/35 of
+/// `base` with every PTR component (module docs): Preset commands without command points,
+/// reachable lanes, the collision and dynamics losses at the paper's weight 0.5 from 10/35 of
 /// training on (as `models::ptr`).
 pub fn ptr_gameformer(base: GameFormerConfig) -> GameFormerConfig {
     let late = |w: f64| LossWeight {
@@ -49,6 +54,7 @@ pub fn ptr_gameformer(base: GameFormerConfig) -> GameFormerConfig {
                 command_intention_points: false,
                 ..CommandsConfig::default()
             }),
+            ComponentConfig::ReachableLanes(ReachableLanesConfig::default()),
             ComponentConfig::Collision(CollisionConfig {
                 weight: late(0.5),
                 ..CollisionConfig::default()
@@ -69,6 +75,7 @@ pub struct DecodedAgents {
     pub types: Vec<ObjectType>,
     pub commands: Vec<Command>,
     agent_index: Vec<usize>,
+    per_sample: usize,
 }
 
 /// The WOMD type of a GameFormer type column (`input.*[..., 8]`); row 0 (the ego, column 0) is a
@@ -89,19 +96,35 @@ impl DecodedAgents {
             types,
             commands,
             agent_index,
+            per_sample: n,
         }
     }
 
-    /// Types from the encoder's current states `[B, A, 9]` (first `n` agents), every command
-    /// Unknown.
-    pub fn from_current<B: Backend>(current: &Tensor<B, 3>, n: usize) -> Self {
-        let [b, a, c] = current.dims();
-        let host = current.to_vec_f64();
+    /// Types from the inputs' last history step (`n` agents), every command Unknown.
+    pub fn from_input<B: Backend>(input: &super::GameFormerInput<B>, n: usize) -> Self {
+        let [b, t, c] = input.ego.dims();
+        let nb = input.neighbors.dims()[1];
+        let host = input.neighbors.to_vec_f64();
         let types: Vec<ObjectType> = (0..b * n)
-            .map(|r| column_type(host[((r / n) * a + r % n) * c + 8], r % n))
+            .map(|r| match r % n {
+                0 => ObjectType::Vehicle,
+                i => column_type(host[(((r / n) * nb + i - 1) * t + t - 1) * c + 8], i),
+            })
             .collect();
         let commands = vec![Command::Unknown; types.len()];
         Self::new(types, commands, n)
+    }
+
+    /// The ego rows only (one per sample, agent index 0): the view of the ego's components
+    /// (reachable lanes and their decoder branch).
+    pub fn egos(&self) -> Self {
+        let n = self.per_sample.max(1);
+        DecodedAgents {
+            types: self.types.iter().step_by(n).copied().collect(),
+            commands: self.commands.iter().step_by(n).copied().collect(),
+            agent_index: vec![0; self.types.len().div_ceil(n)],
+            per_sample: 1,
+        }
     }
 
     /// The seams' view of every decoded agent.
@@ -202,7 +225,9 @@ pub(crate) mod tests {
     use crate::models::gameformer::GameFormer;
     use crate::planning::ComponentsConfig;
     use crate::scenario::synth::{generate, SynthConfig};
-    use crate::train::gameformer::{collate_planning, gameformer_loss, GameFormerBatch};
+    use crate::train::gameformer::{
+        collate_planning, gameformer_loss, GameFormerBatch, LaneFeatures,
+    };
     use crate::train::TrainContext;
     use ptr_backend_cpu::CpuBackend;
     use ptr_core::autodiff::Autodiff;
@@ -242,9 +267,30 @@ pub(crate) mod tests {
 
     /// Two samples of synthetic scenes with the ego's `command` (the neighbours' Unknown).
     pub(crate) fn batch(feats: &PlanningConfig, command: Command) -> GameFormerBatch {
-        let samples: Vec<_> = (0..2)
-            .map(|i| build_planning_sample(&generate(&SynthConfig::light(), i), 12, feats).unwrap())
+        batch_with_lanes(feats, command, None)
+    }
+
+    /// [`batch`] with the egos' reachable lanes under the ego's `command` when `lanes` is given.
+    pub(crate) fn batch_with_lanes(
+        feats: &PlanningConfig,
+        command: Command,
+        lanes: Option<&LaneFeatures>,
+    ) -> GameFormerBatch {
+        let scenes: Vec<_> = (0..2).map(|i| generate(&SynthConfig::light(), i)).collect();
+        let mut samples: Vec<_> = scenes
+            .iter()
+            .map(|s| build_planning_sample(s, 12, feats).unwrap())
             .collect();
+        for s in &mut samples {
+            s.ego_command = command;
+        }
+        let lanes: Option<Vec<_>> = lanes.map(|l| {
+            scenes
+                .iter()
+                .zip(&samples)
+                .map(|(sc, s)| l.ego_lanes(sc, s, feats))
+                .collect()
+        });
         let n = feats.num_neighbors + 1;
         let commands = (0..2 * n)
             .map(|r| {
@@ -255,7 +301,7 @@ pub(crate) mod tests {
                 }
             })
             .collect();
-        collate_planning(&samples, commands)
+        collate_planning(&samples, commands, lanes.as_deref())
     }
 
     fn params<Bk: Backend, M: Module<Bk>>(m: &M) -> Vec<(String, Vec<f64>)> {
@@ -349,6 +395,79 @@ pub(crate) mod tests {
         assert_ne!(l[1], r[1], "level 1 does not react");
     }
 
+    /// The reachable-lane component on the lite: the ego's lanes under two commands differ, and
+    /// so do the ego's level-0 trajectories, while the neighbours' level-0 rows do not move only
+    /// if their context lacks the lanes: in the shared pass every agent reads them, so they move
+    /// too. The lane PointNet and the branch projections get gradients from the level-k loss.
+    #[test]
+    fn reachable_lanes_join_the_context_and_the_ego_queries_and_train() {
+        type A = Autodiff<CpuBackend<f64>>;
+        let (cfg, feats) = small();
+        let with = GameFormerConfig {
+            components: ComponentsConfig(vec![ComponentConfig::ReachableLanes(
+                ReachableLanesConfig::default(),
+            )]),
+            ..cfg.clone()
+        };
+        let lanes = LaneFeatures::for_model(&with).expect("a lane component");
+        let (left, right) = (
+            batch_with_lanes(&feats, Command::LeftTurn, Some(&lanes)),
+            batch_with_lanes(&feats, Command::RightTurn, Some(&lanes)),
+        );
+        let (ll, rl) = (left.lanes.as_ref().unwrap(), right.lanes.as_ref().unwrap());
+        assert_ne!(ll.mask, rl.mask, "the command filter keeps the same lanes");
+        let m: GameFormer<B> = with.init(&Default::default(), 4).unwrap();
+        let base: GameFormer<B> = cfg.init(&Default::default(), 4).unwrap();
+        assert!(
+            params(&base).iter().all(|p| params(&m).contains(p)),
+            "base weights differ"
+        );
+        let k = m.encoder.forward_with(
+            &left.input::<B>(&Default::default()),
+            &m.components,
+            Some(&left.agents()),
+        );
+        assert_eq!(k.component_tokens.len(), 1);
+        assert_eq!(k.component_tokens[0].feature.dims()[1], ll.mask.shape[1]);
+        let (a, b) = (levels(&m, &left), levels(&m, &right));
+        let per_agent = a[0].0.len() / (2 * cfg.agents());
+        assert_ne!(
+            a[0].0[..per_agent],
+            b[0].0[..per_agent],
+            "the ego ignores its lanes"
+        );
+        let t: GameFormer<A> = with.init(&Default::default(), 4).unwrap().require_grad();
+        let out = t.forward_agents(&left.input::<A>(&Default::default()), Some(&left.agents()));
+        let gt: Tensor<A, 4> = left.gt.to_tensor(&Default::default());
+        let grads = crate::models::gameformer::loss::level_k_loss(&out.levels, &gt, None)
+            .total
+            .backward();
+        let mut got = Vec::new();
+        struct G<'a>(
+            &'a ptr_core::autodiff::Gradients<CpuBackend<f64>>,
+            &'a mut Vec<String>,
+        );
+        impl ParamVisitor<A> for G<'_> {
+            fn param<const D: usize>(&mut self, path: &str, p: &Param<A, D>) {
+                let g = p.val().grad(self.0).map(|g| g.to_vec_f64());
+                if g.is_some_and(|g| g.iter().any(|v| *v != 0.0)) {
+                    self.1.push(path.to_string());
+                }
+            }
+        }
+        t.visit("", &mut G(&grads, &mut got));
+        for want in [
+            "components.reachable_lanes.polyline_encoder",
+            "decoder.branch_proj.0",
+            "decoder.branch_proj.1",
+        ] {
+            assert!(
+                got.iter().any(|p| p.starts_with(want)),
+                "no gradient under {want}"
+            );
+        }
+    }
+
     /// Every PTR component on GameFormer: off before the curriculum start (the total is the
     /// level-k loss), on after it at weight 0.5 each (the total is the weighted sum), finite, and
     /// the dynamics term trains the extra head channels (their output rows get a gradient).
@@ -356,11 +475,10 @@ pub(crate) mod tests {
     fn collision_and_dynamics_follow_the_curriculum_and_train() {
         type A = Autodiff<CpuBackend<f64>>;
         let (cfg, feats) = small();
-        let m: GameFormer<A> = ptr_gameformer(cfg.clone())
-            .init(&Default::default(), 2)
-            .unwrap()
-            .require_grad();
-        let b = batch(&feats, Command::Straight);
+        let ptr = ptr_gameformer(cfg.clone());
+        let m: GameFormer<A> = ptr.init(&Default::default(), 2).unwrap().require_grad();
+        let lanes = LaneFeatures::for_model(&ptr);
+        let b = batch_with_lanes(&feats, Command::Straight, lanes.as_ref());
         let early = TrainContext::new(0, 0, 0, Some(100));
         let (total, s, _) = gameformer_loss(&m, &b, &early);
         assert_eq!(s["loss_collision/weight"], 0.0);
@@ -437,13 +555,20 @@ pub(crate) mod tests {
     #[test]
     fn configs_name_their_components_and_refuse_what_is_not_wired() {
         let lite = GameFormerConfig::named("ptr-lite").unwrap();
-        assert_eq!(lite.components.0.len(), 3);
+        assert_eq!(lite.components.0.len(), 4);
         lite.validate().unwrap();
         assert!(GameFormerConfig::named("ptr-ptr-lite").is_none());
         let mut bad = GameFormerConfig::lite();
+        bad.components = ComponentsConfig(vec![ComponentConfig::Commands(CommandsConfig {
+            command_intention_points: false,
+            ..CommandsConfig::with_strategy(crate::planning::CommandStrategy::OneHot)
+        })]);
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("one_hot"), "{e}");
+        // MTR's command points do not exist here: an error naming the field.
         bad.components = crate::models::ptr::ptr_components();
         let e = bad.validate().unwrap_err().to_string();
-        assert!(e.contains("reachable_lanes"), "{e}");
+        assert!(e.contains("command_intention_points"), "{e}");
         let m: GameFormer<B> = GameFormerConfig::lite()
             .init(&Default::default(), 0)
             .unwrap();
