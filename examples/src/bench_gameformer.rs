@@ -111,17 +111,35 @@ fn run<B: AutodiffBackend>() -> Result<Vec<(String, serde_json::Value)>, String>
     for (name, cfg) in [("lite", lite.clone()), ("ptr_lite", ptr_gameformer(lite))] {
         let m: GameFormer<B> = cfg.init(&device, 0).map_err(|e| e.to_string())?;
         // The PTR variant's collision / dynamics terms are not in this step (they need the
-        // targets' validity): its time is the model's (commands, wider heads) with level_k_loss.
+        // targets' validity): its time is the model's (commands, lanes, wider heads) with
+        // level_k_loss, on BENCH_LANES synthetic reachable lanes per sample.
         let params = m.num_params();
         let eval = cfg
             .init::<B::Inner>(&Default::default(), 0)
             .map_err(|e| e.to_string())?
             .eval();
+        let with_lanes = |i: &GameFormerInput<B::Inner>| GameFormerInput {
+            reachable_lanes: cfg
+                .components
+                .reachable_lanes()
+                .map(|_| synthetic_lanes(batch, &Default::default())),
+            ..i.clone()
+        };
+        let (e_in, t_in) = (
+            with_lanes(&eval_input),
+            GameFormerInput {
+                reachable_lanes: cfg
+                    .components
+                    .reachable_lanes()
+                    .map(|_| synthetic_lanes(batch, &device)),
+                ..input.clone()
+            },
+        );
         let e_ms = median_ms(|| {
-            let o = eval.forward(&eval_input);
+            let o = eval.forward(&e_in);
             let _ = o.levels.last().map(|l| l.scores.to_vec_f64());
         });
-        let t_ms = train_step_ms(m, &input, &gt);
+        let t_ms = train_step_ms(m, &t_in, &gt);
         out.extend([
             (format!("gameformer_{name}_params"), params.into()),
             (format!("gameformer_{name}_eval_forward_ms"), e_ms.into()),
@@ -137,6 +155,25 @@ fn run<B: AutodiffBackend>() -> Result<Vec<(String, serde_json::Value)>, String>
         ]);
     }
     Ok(out)
+}
+
+/// Reachable lanes per sample in the PTR-lite measurements (the lane search keeps up to 192).
+pub const BENCH_LANES: usize = 64;
+
+/// `BENCH_LANES` lanes of 20 points with the lane component's 9 channels, all valid.
+fn synthetic_lanes<B: Backend>(
+    b: usize,
+    device: &B::Device,
+) -> (Tensor<B, 4>, BoolTensor<B, 3>, Tensor<B, 3>) {
+    let (l, p) = (BENCH_LANES, 20);
+    let v: Vec<f32> = (0..b * l * p * 9)
+        .map(|i| ((i % 23) as f32 - 11.0) * 0.7)
+        .collect();
+    (
+        Tensor::from_vec(v, [b, l, p, 9], device),
+        BoolTensor::from_vec(vec![true; b * l * p], [b, l, p], device),
+        Tensor::zeros([b, l, 3], device),
+    )
 }
 
 /// One training step (training-mode forward, `level_k_loss`, backward, AdamW at 1e-4), median.
