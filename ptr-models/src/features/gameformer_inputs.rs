@@ -43,7 +43,8 @@ pub fn official_samples(scenario: &Scenario) -> Result<Vec<PlanningSample>, Feat
         .collect()
 }
 
-fn stack(samples: &[PlanningSample], f: impl Fn(&PlanningSample) -> &Array) -> HostTensor {
+/// One field of every sample stacked along a new first axis.
+pub fn stack(samples: &[PlanningSample], f: impl Fn(&PlanningSample) -> &Array) -> HostTensor {
     let mut shape = vec![samples.len()];
     shape.extend_from_slice(&f(&samples[0]).shape);
     HostTensor::f32(

@@ -133,6 +133,24 @@ impl EgoFrame {
     }
 }
 
+/// Agent `row`'s logged future `[F, 5]` of `gt` (`[N, F, 5]`, validity `mask [N, F]`) as the
+/// command rule reads it (the sample's ego frame).
+pub fn future_states(gt: &Array, mask: &Array, row: usize) -> Vec<FutureState> {
+    (0..gt.shape[1])
+        .map(|k| {
+            let g = gt.slice(&[row, k]);
+            FutureState {
+                x: g[0] as f64,
+                y: g[1] as f64,
+                heading: g[2] as f64,
+                vx: g[3] as f64,
+                vy: g[4] as f64,
+                valid: mask.get(&[row, k]) > 0.0,
+            }
+        })
+        .collect()
+}
+
 /// The planning sample at step `t` (the reference uses `t in range(10, len - 50, 5)`).
 pub fn build_planning_sample(
     scenario: &Scenario,
@@ -303,19 +321,7 @@ pub fn build_planning_sample(
             gt_mask.set(&[r, k], 1.0);
         }
     }
-    let fut: Vec<FutureState> = (0..f)
-        .map(|k| {
-            let g = gt.slice(&[0, k]);
-            FutureState {
-                x: g[0] as f64,
-                y: g[1] as f64,
-                heading: g[2] as f64,
-                vx: g[3] as f64,
-                vy: g[4] as f64,
-                valid: gt_mask.get(&[0, k]) > 0.0,
-            }
-        })
-        .collect();
+    let fut = future_states(&gt, &gt_mask, 0);
     let ego_command = command_from_future(
         &cfg.commands,
         ObjectType::Vehicle,

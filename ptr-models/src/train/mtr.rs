@@ -84,20 +84,7 @@ impl<B: AutodiffBackend, H: MtrHooks<B>> TrainModel<B> for Mtr<B, H> {
 }
 
 /// A batch none of whose scenes could be featurised.
-#[derive(Debug, thiserror::Error)]
-#[error("no scene of batch {batch} (epoch {epoch}) could be featurised: {}", list(.failures))]
-pub struct MtrBatchError {
-    pub epoch: u64,
-    pub batch: usize,
-    pub failures: Vec<SkippedScene>,
-}
-
-fn list(v: &[SkippedScene]) -> String {
-    v.iter()
-        .map(|s| s.to_string())
-        .collect::<Vec<_>>()
-        .join("; ")
-}
+pub type MtrBatchError = super::source::EmptyBatchError;
 
 /// Batches over in-memory scenarios: a seeded shuffle per epoch, featurised on worker threads.
 /// Scenes that fail featurisation are dropped from their batch (listed in `Loaded::skipped`); a

@@ -32,6 +32,23 @@ impl<T> Loaded<T> {
     }
 }
 
+/// A batch none of whose scenes could be featurised (any model's source): names the batch, its
+/// epoch and every scene with its reason.
+#[derive(Debug, thiserror::Error)]
+#[error("no scene of batch {batch} (epoch {epoch}) could be featurised: {}", list(.failures))]
+pub struct EmptyBatchError {
+    pub epoch: u64,
+    pub batch: usize,
+    pub failures: Vec<SkippedScene>,
+}
+
+fn list(v: &[SkippedScene]) -> String {
+    v.iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Batches per epoch, deterministic given the epoch.
 pub trait BatchSource<T> {
     /// Why a batch could not be made at all (it should name the batch and its scenes).

@@ -32,40 +32,20 @@ use ptr_core::prelude::*;
 use super::config::GameFormerConfig;
 use super::GameFormerOutput;
 use crate::features::Command;
-use crate::models::ptr::LOSS_CURRICULUM_START;
-use crate::planning::{
-    CenterAgents, CollisionConfig, CommandsConfig, ComponentConfig, ComponentsConfig,
-    DynamicsConfig, LossView, LossWeight, ReachableLanesConfig,
-};
+use crate::planning::{CenterAgents, ComponentConfig, LossView};
 use crate::scenario::ObjectType;
 
 /// `base` with every PTR component (module docs): Preset commands without command points,
 /// reachable lanes, the collision and dynamics losses at the paper's weight 0.5 from 10/35 of
 /// training on (as `models::ptr`).
 pub fn ptr_gameformer(base: GameFormerConfig) -> GameFormerConfig {
-    let late = |w: f64| LossWeight {
-        weight: w,
-        on_from: LOSS_CURRICULUM_START,
-        ramp: 0.0,
-    };
-    GameFormerConfig {
-        components: ComponentsConfig(vec![
-            ComponentConfig::Commands(CommandsConfig {
-                command_intention_points: false,
-                ..CommandsConfig::default()
-            }),
-            ComponentConfig::ReachableLanes(ReachableLanesConfig::default()),
-            ComponentConfig::Collision(CollisionConfig {
-                weight: late(0.5),
-                ..CollisionConfig::default()
-            }),
-            ComponentConfig::Dynamics(DynamicsConfig {
-                weight: late(0.5),
-                ..DynamicsConfig::default()
-            }),
-        ]),
-        ..base
+    let mut components = crate::models::ptr::ptr_components();
+    for c in &mut components.0 {
+        if let ComponentConfig::Commands(x) = c {
+            x.command_intention_points = false;
+        }
     }
+    GameFormerConfig { components, ..base }
 }
 
 /// The decoded agents of a batch, row `b * N + i` = agent i (0: the ego) of sample b: their types
@@ -223,7 +203,7 @@ pub(crate) mod tests {
     use super::*;
     use crate::features::planning_sample::{build_planning_sample, PlanningConfig};
     use crate::models::gameformer::GameFormer;
-    use crate::planning::ComponentsConfig;
+    use crate::planning::{CommandsConfig, ComponentsConfig, ReachableLanesConfig};
     use crate::scenario::synth::{generate, SynthConfig};
     use crate::train::gameformer::{
         collate_planning, gameformer_loss, GameFormerBatch, LaneFeatures,

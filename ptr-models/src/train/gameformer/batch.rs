@@ -7,8 +7,9 @@ use ptr_core::record::HostTensor;
 use rand::rngs::StdRng;
 use rand::Rng;
 
-use crate::features::commands::{command_from_future, FutureState};
-use crate::features::planning_sample::{PlanningConfig, PlanningSample};
+use crate::features::commands::command_from_future;
+use crate::features::gameformer_inputs::stack;
+use crate::features::planning_sample::{future_states, PlanningConfig, PlanningSample};
 use crate::features::reachable_lanes::{
     reachable_lanes_at, ReachableLaneConfig, ReachableLanes, LANE_FEATURE_DIM,
 };
@@ -168,7 +169,6 @@ pub fn sample_commands(
 ) -> Vec<Command> {
     let n = s.gt_future_states.shape[0];
     let (h, c) = (s.ego.shape[0], s.ego.shape[1]);
-    let f = s.gt_future_states.shape[1];
     (0..n)
         .map(|i| {
             if i == 0 {
@@ -177,38 +177,11 @@ pub fn sample_commands(
             let shown = rng.random::<f64>() < visible;
             let cur = s.neighbors.slice(&[i - 1, h - 1]);
             let ty = column_type(cur[c - 1] as f64, i);
-            let fut: Vec<FutureState> = (0..f)
-                .map(|k| {
-                    let g = s.gt_future_states.slice(&[i, k]);
-                    FutureState {
-                        x: g[0] as f64,
-                        y: g[1] as f64,
-                        heading: g[2] as f64,
-                        vx: g[3] as f64,
-                        vy: g[4] as f64,
-                        valid: s.gt_future_mask.get(&[i, k]) > 0.0,
-                    }
-                })
-                .collect();
+            let fut = future_states(&s.gt_future_states, &s.gt_future_mask, i);
             let pose = (cur[0] as f64, cur[1] as f64, cur[2] as f64);
             command_from_future(&cfg.commands, ty, pose, &fut, !shown)
         })
         .collect()
-}
-
-fn stack(
-    samples: &[PlanningSample],
-    f: impl Fn(&PlanningSample) -> &crate::features::array::Array,
-) -> HostTensor {
-    let mut shape = vec![samples.len()];
-    shape.extend_from_slice(&f(&samples[0]).shape);
-    HostTensor::f32(
-        shape,
-        samples
-            .iter()
-            .flat_map(|s| f(s).data.iter().copied())
-            .collect(),
-    )
 }
 
 /// Type columns outside GameFormer's 4-row type embedding (WOMD `Other` = 4) become 0 (unset).

@@ -14,20 +14,7 @@ use crate::train::context::TrainContext;
 use crate::train::source::{BatchSource, Loaded, SkippedScene};
 
 /// A batch none of whose scenes gave a planning sample.
-#[derive(Debug, thiserror::Error)]
-#[error("no scene of batch {batch} (epoch {epoch}) gave a planning sample: {}", list(.failures))]
-pub struct GameFormerBatchError {
-    pub epoch: u64,
-    pub batch: usize,
-    pub failures: Vec<SkippedScene>,
-}
-
-fn list(v: &[SkippedScene]) -> String {
-    v.iter()
-        .map(|s| s.to_string())
-        .collect::<Vec<_>>()
-        .join("; ")
-}
+pub type GameFormerBatchError = crate::train::source::EmptyBatchError;
 
 /// Batches over in-memory scenarios: a seeded shuffle per epoch, one sample per scene at a
 /// current step drawn from the scene's valid range (`history - 1 ..= len - 1 - future`), built on
