@@ -1,7 +1,7 @@
 //! Trains GameFormer-lite and PTR-GameFormer-lite (the lite with every PTR component: commands,
 //! reachable lanes, collision and dynamics losses; `models::gameformer::planning`) with the same data, budget and seed, and compares their
-//! open-loop planning with constant velocity and, with `--compare DIR...`, with MTR / PTR
-//! checkpoints in planning mode: one table like the paper's Table III (collision %, miss %,
+//! open-loop planning with constant velocity and, with `--compare DIR...`, with MTR / PTR (or
+//! other GameFormer) checkpoints in planning mode: one table like the paper's Table III (collision %, miss %,
 //! planning error at 1 / 3 / 5 s, neighbours' ADE / FDE), under the protocol of
 //! `train::planning_eval` for every model.
 //!
@@ -25,6 +25,9 @@ use ptr_core::nn::Module;
 use ptr_examples::cli::forward_gameformer::gameformer_config;
 use ptr_examples::cli::train_args::TrainArgs;
 use ptr_examples::cli::train_run::{FeatureSets, TrainBackend as B};
+use ptr_models::models::gameformer::checkpoint_io::{
+    is_gameformer_checkpoint, load_gameformer_checkpoint,
+};
 use ptr_models::models::gameformer::planning::ptr_gameformer;
 use ptr_models::models::gameformer::GameFormerConfig;
 use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
@@ -49,10 +52,14 @@ const QUICK_MAX_SECONDS: f64 = 420.0;
 struct Args {
     #[command(flatten)]
     train: TrainArgs,
-    /// MTR / PTR checkpoint directories (`train_mtr` / `train_ptr` runs) evaluated in planning
-    /// mode on the same held-out scenes.
+    /// MTR / PTR / GameFormer checkpoint directories (`train_mtr` / `train_ptr` runs, or a
+    /// `train_gameformer` model's `<out>/gameformer`) evaluated in planning mode on the same
+    /// held-out scenes.
     #[arg(long, num_args = 1..)]
     compare: Vec<PathBuf>,
+    /// The models to train (default both).
+    #[arg(long, value_delimiter = ',', default_values = ["gameformer", "ptr_gameformer"])]
+    models: Vec<String>,
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
@@ -81,10 +88,18 @@ fn main() -> Result<(), Box<dyn Error>> {
     let mut line = json!({
         "constant_velocity": {"planning": planning_headline(&constant_velocity_planning(val).report)},
     });
+    for m in &args.models {
+        if !matches!(m.as_str(), "gameformer" | "ptr_gameformer") {
+            return Err(format!("--models {m}: expected gameformer or ptr_gameformer").into());
+        }
+    }
     for (name, cfg) in [
         ("gameformer", base.clone()),
         ("ptr_gameformer", ptr_gameformer(base.clone())),
     ] {
+        if !args.models.iter().any(|m| m == name) {
+            continue;
+        }
         let out = a.out.join(name);
         std::fs::create_dir_all(&out)?;
         let device = Default::default();
@@ -99,7 +114,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         tcfg.progress = true;
         let source = GameFormerSource {
             scenarios: std::sync::Arc::new(train.clone()),
-            sample: Default::default(),
+            sample: std::sync::Arc::new(cfg.planning_features()),
             loader: recipe.loader_config(seed),
             visibility: cfg.components.commands().map(|_| schedule.clone()),
             lanes: LaneFeatures::for_model(&cfg),
@@ -139,17 +154,27 @@ fn main() -> Result<(), Box<dyn Error>> {
     }
     let sample = recipe.sample_config();
     for dir in &args.compare {
-        let model = load_mtr_checkpoint::<B>(dir, None)?;
-        let feats = FeatureSets::for_model(&model.config, &sample, schedule.clone());
-        let ev = evaluate_planning(&model, val, &feats.given, 8)?;
         let key = dir
             .file_name()
             .map_or_else(|| dir.display().to_string(), |f| f.to_string_lossy().into());
-        line[key.as_str()] = json!({
-            "planning": planning_headline(&ev.report),
-            "params": model.num_params(),
-            "config": model.config.name,
-        });
+        line[key.as_str()] = if is_gameformer_checkpoint(dir) {
+            let model = load_gameformer_checkpoint::<B>(dir, &Default::default())?;
+            let ev = evaluate_gameformer_planning(&model, val, 8);
+            json!({
+                "planning": planning_headline(&ev.report),
+                "params": model.num_params(),
+                "config": "gameformer",
+            })
+        } else {
+            let model = load_mtr_checkpoint::<B>(dir, None)?;
+            let feats = FeatureSets::for_model(&model.config, &sample, schedule.clone());
+            let ev = evaluate_planning(&model, val, &feats.given, 8)?;
+            json!({
+                "planning": planning_headline(&ev.report),
+                "params": model.num_params(),
+                "config": model.config.name,
+            })
+        };
     }
     print!("{}", table(&line));
     std::fs::write(

@@ -9,7 +9,8 @@
 //! ```
 //! `--weights` is an official state_dict (safetensors, PyTorch names, loaded strictly; needs
 //! `--config`: `official` or a JSON file of a `GameFormerConfig`) or a checkpoint directory holding
-//! `model.safetensors` + `model.json` (its own config; `--config`, if given, must equal it).
+//! `model.safetensors` + `model.json`, or a `train_gameformer` run directory (its newest
+//! checkpoint; `<run>/gameformer`) — its own config; `--config`, if given, must equal it.
 //! Written: every `enc.*` / `dec.level{k}.*` tensor of the trace, and, when the inputs carry
 //! `input.gt_future_states`, the official `level_k_loss` (`loss.total`, `loss.level{k}.il` /
 //! `.inter` / `.best_mode` / `.best_mode_gap`, `loss.results`), `motion_metrics` (`metrics.*`) and
@@ -22,7 +23,7 @@ use std::path::Path;
 use ptr_core::nn::Module;
 use ptr_core::prelude::*;
 use ptr_core::record::{load_config, HostData, HostTensor, TensorFile};
-use ptr_models::models::gameformer::checkpoint_io::load_gameformer;
+use ptr_models::models::gameformer::checkpoint_io::load_gameformer_checkpoint;
 use ptr_models::models::gameformer::loss::{level_k_loss, motion_metrics};
 use ptr_models::models::gameformer::official::load_official_state_dict;
 use ptr_models::models::gameformer::open_loop::{open_loop_metrics, Dims};
@@ -50,14 +51,15 @@ pub fn gameformer_config(name: &str) -> Result<GameFormerConfig, Box<dyn Error>>
 }
 
 /// The model of `--weights`: a checkpoint directory (its own config, which `want` must equal) or an
-/// official state_dict file loaded strictly into `want`.
+/// official state_dict file loaded strictly into `want`. A checkpoint directory is a
+/// `save_gameformer` pair or a `train_gameformer` run (its newest checkpoint).
 pub fn load_gameformer_weights<B: Backend>(
     weights: &Path,
     want: Option<&GameFormerConfig>,
 ) -> Result<GameFormer<B>, Box<dyn Error>> {
     let device = B::Device::default();
     if weights.is_dir() {
-        let m = load_gameformer::<B>(&weights.join("model.safetensors"), &device)?;
+        let m = load_gameformer_checkpoint::<B>(weights, &device)?;
         if let Some(want) = want {
             if *want != m.config {
                 return Err(format!(

@@ -6,7 +6,11 @@
 //!
 //! [`GameFormerConfig::lite`] is the CPU-research configuration of DESIGN.md section 6: one
 //! shared fusion pass over every agent's tokens (`shared_fusion`, see `encoder.rs`), polylines
-//! pooled into 2 tokens instead of 10, half the width, 2 encoder layers and 2 interaction levels.
+//! pooled into 2 tokens instead of 10, half the width, 2 encoder layers and 2 interaction levels,
+//! a query residual in the decoder's cross-attention (`blocks.rs`) and the GMM means as offsets
+//! from each agent's constant-velocity rollout (`kinematic_anchor`, `decoder.rs`): the official
+//! heads learn the whole displacement from the current position, which a 480-step CPU run does
+//! not (it planned worse than constant velocity even at 1 s: 1.26 m against 0.50 m).
 //! `components` are PTR's planning components on GameFormer (`planning.rs`); empty, the model is
 //! GameFormer exactly.
 
@@ -56,6 +60,12 @@ pub struct GameFormerConfig {
     /// official passes the query only through the attention weights).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub query_residual: bool,
+    /// The GMM heads' means are offsets from each agent's constant-velocity rollout of its
+    /// current state (`x + v (t + 1) dt`) instead of from its current position (the official):
+    /// the lite, so a short CPU run learns the deviation from the kinematic prior rather than the
+    /// prior itself (module docs).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub kinematic_anchor: bool,
     /// PTR's planning components (empty: GameFormer).
     #[serde(default, skip_serializing_if = "ComponentsConfig::is_empty")]
     pub components: ComponentsConfig,
@@ -78,6 +88,7 @@ impl GameFormerConfig {
             dropout: 0.1,
             shared_fusion: false,
             query_residual: false,
+            kinematic_anchor: false,
             components: ComponentsConfig::default(),
         }
     }
@@ -93,6 +104,7 @@ impl GameFormerConfig {
             segment: 50,
             shared_fusion: true,
             query_residual: true,
+            kinematic_anchor: true,
             ..Self::official()
         }
     }
@@ -128,6 +140,19 @@ impl GameFormerConfig {
                 num_pre_layers: 1,
             },
             vehicle_command_points: None,
+        }
+    }
+
+    /// The planning-sample features this model reads (`features::planning_sample`): its
+    /// neighbours, future steps and polyline points; lanes and crosswalks per agent as the
+    /// pipeline's defaults (the encoder takes any number).
+    pub fn planning_features(&self) -> crate::features::planning_sample::PlanningConfig {
+        crate::features::planning_sample::PlanningConfig {
+            num_neighbors: self.neighbors,
+            future: self.future_len,
+            lane_points: self.map_points,
+            crosswalk_points: self.map_points,
+            ..Default::default()
         }
     }
 

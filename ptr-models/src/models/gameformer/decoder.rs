@@ -12,7 +12,8 @@
 //! The per-agent decoders share weights and are independent, so the agents run as one batch
 //! `B * N`; the FutureEncoder, pooling and SelfTransformer do not depend on the decoded agent and
 //! run once per level (README 4.3 says the official per-agent recomputation is bit-identical).
-//! The agent's current (x, y) is added to the means after each GMM head; log-sigmas are not offset.
+//! The agent's current (x, y) is added to the means after each GMM head (with `kinematic_anchor`,
+//! the lite: its constant-velocity rollout `x + v (s + 1) dt`); log-sigmas are not offset.
 //!
 //! Planning components (`planning.rs`, the component layer's seams): the level-0 query's mode and
 //! agent embeddings are the base content of `init_queries` (the command component adds the
@@ -29,6 +30,9 @@ use super::config::GameFormerConfig;
 use super::encoder::Encoded;
 use super::planning::DecodedAgents;
 use crate::planning::{BranchQuery, Components, PlanningComponent, QueryInit};
+
+/// Seconds between future steps (the official 10 Hz).
+const FUTURE_DT: f32 = 0.1;
 
 #[derive(Clone, Debug)]
 pub struct InitialDecoder<B: Backend> {
@@ -61,7 +65,7 @@ ptr_core::impl_module!(InteractionDecoder {
 /// One decoding level's outputs (README 4.3's `dec.level{k}.*`).
 #[derive(Clone, Debug)]
 pub struct Level<B: Backend> {
-    /// `[B, N, M, T, 4]`: mu_x, mu_y (ego frame, current position included), log_sig_x, log_sig_y.
+    /// `[B, N, M, T, 4]`: mu_x, mu_y (ego frame, the current position or its rollout included), log_sig_x, log_sig_y.
     pub interactions: Tensor<B, 5>,
     /// The planning components' extra head channels `[B, N, M, T, e]` (None: e = 0).
     pub extra: Option<Tensor<B, 5>>,
@@ -91,6 +95,8 @@ pub struct GameFormerDecoder<B: Backend> {
     /// Per level, the projection of the components' decoder branch (the reachable-lane
     /// cross-attention) to `d`, added to the ego's queries (empty: no branch).
     pub branch_proj: Vec<Linear<B>>,
+    /// The means are offsets from the constant-velocity rollout (`GameFormerConfig::kinematic_anchor`).
+    pub kinematic_anchor: bool,
 }
 
 ptr_core::impl_module!(GameFormerDecoder {
@@ -130,6 +136,7 @@ impl<B: Backend> GameFormerDecoder<B> {
             future_len: cfg.future_len,
             extra_channels: extra,
             branch_proj: Vec::new(),
+            kinematic_anchor: cfg.kinematic_anchor,
         }
     }
 
@@ -178,8 +185,8 @@ impl<B: Backend> GameFormerDecoder<B> {
         ))
     }
 
-    /// The GMM head's `[B*N, M, T*(4+e)]` as `[B, N, M, T, 4]` with the current (x, y) added to
-    /// mu, and the extra channels `[B, N, M, T, e]`.
+    /// The GMM head's `[B*N, M, T*(4+e)]` as `[B, N, M, T, 4]` with the current (x, y) (or its
+    /// constant-velocity rollout) added to mu, and the extra channels `[B, N, M, T, e]`.
     fn trajectories(
         &self,
         raw: Tensor<B, 3>,
@@ -188,9 +195,17 @@ impl<B: Backend> GameFormerDecoder<B> {
         let [b, n, _] = current.dims();
         let m = raw.dims()[1];
         let (t, e) = (self.future_len, self.extra_channels);
-        let xy = current.narrow(2, 0, 2);
-        let offset: Tensor<B, 5> =
-            Tensor::cat(&[xy.clone(), xy.zeros_like()], 2).reshape([b, n, 1, 1, 4]);
+        let xy: Tensor<B, 5> = current.narrow(2, 0, 2).reshape([b, n, 1, 1, 2]);
+        let xy = if self.kinematic_anchor {
+            // x + v (s + 1) dt at each future step s (10 Hz).
+            let v: Tensor<B, 5> = current.narrow(2, 3, 2).reshape([b, n, 1, 1, 2]);
+            let dts = (1..=t).map(|s| s as f32 * FUTURE_DT).collect();
+            let steps: Tensor<B, 5> = Tensor::from_vec(dts, [1, 1, 1, t, 1], &current.device());
+            xy + v.mul(&steps)
+        } else {
+            xy
+        };
+        let offset: Tensor<B, 5> = Tensor::cat(&[xy.clone(), xy.zeros_like()], 4);
         if e == 0 {
             return (raw.reshape([b, n, m, t, 4]) + offset, None);
         }

@@ -6,7 +6,7 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 
 use super::batch::{collate_planning, sample_commands, LaneFeatures};
-use crate::features::planning_sample::{build_planning_sample, PlanningConfig};
+use crate::features::planning_sample::build_planning_sample;
 use crate::metrics::planning::{
     evaluate_instance, scenario_instance, select_agents, PlanningAccumulator, PLAN_STEPS,
 };
@@ -44,7 +44,7 @@ pub fn evaluate_gameformer_planning<B: Backend>(
     let mut m = model.clone();
     m.set_training(false);
     let device = module_device(&m);
-    let cfg = PlanningConfig::default();
+    let cfg = model.config.planning_features();
     let lane_cfg = LaneFeatures::for_model(&m.config);
     let (views, mut skipped) = planning_views(scenarios);
     let mut acc = PlanningAccumulator::default();
@@ -137,7 +137,7 @@ pub fn draw_gameformer_levels<B: Backend>(
     };
     let view =
         crate::train::planning_eval::planning_view(scene, t).map_err(|e| not(e.to_string()))?;
-    let cfg = PlanningConfig::default();
+    let cfg = model.config.planning_features();
     let s = build_planning_sample(&view, t, &cfg).map_err(|e| not(e.to_string()))?;
     let commands = sample_commands(&s, &cfg, 0.0, &mut StdRng::seed_from_u64(0));
     let lanes = LaneFeatures::for_model(&model.config).map(|l| vec![l.ego_lanes(scene, &s, &cfg)]);
