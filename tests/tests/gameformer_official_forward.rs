@@ -35,6 +35,7 @@ mod gf_support;
 use std::path::Path;
 
 use ptr_backend_cpu::CpuBackend;
+use ptr_backend_wgpu::{available_or_skip, WgpuBackend};
 use ptr_core::nn::Module;
 use ptr_core::record::{read_safetensors, HostData, HostTensor, TensorFile};
 use ptr_models::models::gameformer::official::{load_official_state_dict, map_official};
@@ -45,20 +46,17 @@ use gf_support as g;
 
 type Cpu = CpuBackend<f32>;
 
-fn run(
-    m: &ptr_models::models::gameformer::GameFormer<Cpu>,
+fn run<B: ptr_core::prelude::Backend>(
+    m: &ptr_models::models::gameformer::GameFormer<B>,
     f: &TensorFile,
 ) -> std::collections::BTreeMap<String, HostTensor> {
-    let out = m.try_forward(&g::input::<Cpu>(f)).expect("fixture fits");
+    let out = m.try_forward(&g::input::<B>(f)).expect("fixture fits");
     official_outputs(&out)
 }
 
-#[test]
-fn cpu_forward_matches_official() {
-    let Some((w, f)) = g::fixtures() else { return };
-    let m = g::official_model::<Cpu>(&w);
-    let got = run(&m, &f);
-    let names = g::compared_names(&f);
+/// Every `enc.*` / `dec.*` tensor of `got` within `scale` times its tolerance of the fixture.
+fn check(got: &std::collections::BTreeMap<String, HostTensor>, f: &TensorFile, scale: f64) {
+    let names = g::compared_names(f);
     assert_eq!(names.len(), 38, "enc.* and dec.* tensors of the fixture");
     for name in &names {
         let want = f.get(name).unwrap();
@@ -72,7 +70,7 @@ fn cpu_forward_matches_official() {
             continue;
         }
         let (noise, tol) = g::noise_of(name);
-        g::assert_within(name, ours, want, noise, tol);
+        g::assert_within(name, ours, want, noise, scale * tol);
     }
     for k in 0..=4 {
         for (what, (noise, tol)) in [("interactions", g::CENTERED), ("scores", (4.3e-7, 3e-6))] {
@@ -82,11 +80,39 @@ fn cpu_forward_matches_official() {
                 &g::mode_centred(&got[&name]),
                 &g::mode_centred(f.get(&name).unwrap()),
                 noise,
-                tol,
+                scale * tol,
             );
         }
     }
 }
+
+#[test]
+fn cpu_forward_matches_official() {
+    let Some((w, f)) = g::fixtures() else { return };
+    let m = g::official_model::<Cpu>(&w);
+    check(&run(&m, &f), &f, 1.0);
+}
+
+/// The same forward on wgpu (lavapipe in CI) on the fixture's first `WGPU_SAMPLES` samples (all 7
+/// took 5.4 min on lavapipe; samples are independent in eval mode). Its kernels sum in other
+/// orders again (tiled GEMMs, workgroup reductions, WGSL `exp` / `tanh` in the LSTM gates), so
+/// the tolerances are twice the CPU's (`WGPU_SCALE`), as the MTR parity test allows twice its
+/// CPU factor.
+#[test]
+fn wgpu_forward_matches_official() {
+    let Some((w, f)) = g::fixtures() else { return };
+    if !available_or_skip("official GameFormer forward on wgpu") {
+        return;
+    }
+    let f = g::first_samples(&f, WGPU_SAMPLES);
+    let m = g::official_model::<WgpuBackend>(&w);
+    check(&run(&m, &f), &f, WGPU_SCALE);
+}
+
+const WGPU_SAMPLES: usize = 1;
+
+/// wgpu's tolerances relative to the CPU's (`wgpu_forward_matches_official`).
+const WGPU_SCALE: f64 = 2.0;
 
 /// Adds `delta` to every value of state_dict tensor `key`.
 fn perturb(sd: &mut TensorFile, key: &str, delta: f32) {
@@ -294,12 +320,14 @@ fn checkpoint_round_trip_small_config() {
         dropout: 0.1,
         shared_fusion: false,
         query_residual: false,
+        kinematic_anchor: false,
         components: Default::default(),
     };
     // The lite's switches and PTR's components round-trip too (config and `components.*`).
     let ptr_lite = ptr_models::models::gameformer::planning::ptr_gameformer(GameFormerConfig {
         shared_fusion: true,
         query_residual: true,
+        kinematic_anchor: true,
         ..cfg.clone()
     });
     let m = ptr_lite.init::<Cpu>(&Default::default(), 7).unwrap().eval();
@@ -364,4 +392,52 @@ fn checkpoint_round_trip_small_config() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("agents"), "{e}");
+}
+
+/// The lite's kinematic anchor: the same weights with `kinematic_anchor` give level-0 means that
+/// differ from the official ones by exactly each agent's constant-velocity displacement
+/// `v (s + 1) 0.1` (f32 rounding of the sums: 1e-5 m on values of tens of metres), and the same
+/// log-sigmas and scores.
+#[test]
+fn kinematic_anchor_adds_the_constant_velocity_rollout() {
+    let cfg = GameFormerConfig {
+        d_model: 32,
+        n_heads: 4,
+        d_ffn: 64,
+        encoder_layers: 1,
+        levels: 1,
+        modes: 3,
+        neighbors: 3,
+        future_len: 8,
+        map_points: 20,
+        segment: 10,
+        dropout: 0.0,
+        ..GameFormerConfig::lite()
+    };
+    let plain = GameFormerConfig {
+        kinematic_anchor: false,
+        ..cfg.clone()
+    };
+    let input = synthetic_input(2, 4, 5);
+    let level0 = |c: &GameFormerConfig| {
+        let m = c.init::<Cpu>(&Default::default(), 3).unwrap().eval();
+        let out = m.try_forward(&input).unwrap();
+        (
+            out.levels[0].interactions.to_vec_f32(),
+            out.levels[0].scores.to_vec_f32(),
+        )
+    };
+    let ((a, sa), (p, sp)) = (level0(&cfg), level0(&plain));
+    assert_eq!(sa, sp, "scores");
+    // Every synthetic history row has v = (3.0, 0.2) (`synthetic_input`).
+    let t = 8;
+    let mut worst = 0f32;
+    for (k, (x, y)) in a.chunks_exact(4).zip(p.chunks_exact(4)).enumerate() {
+        let s = (k % t) as f32;
+        let want = [3.0 * (s + 1.0) * 0.1, 0.2 * (s + 1.0) * 0.1, 0.0, 0.0];
+        for c in 0..4 {
+            worst = worst.max((x[c] - y[c] - want[c]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "max deviation from the rollout {worst:e}");
 }

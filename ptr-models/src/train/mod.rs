@@ -8,6 +8,8 @@
 //! - `context`, `source`, `trainer`, `progress`, `log`, `checkpoint`, `plot`: the generic trainer;
 //! - `recipe`: named or file recipes (lr, warm-up, schedule, lr groups, batch, budgets);
 //! - `data`: the run's scenes (shards or a cached synthetic world) and the held-out split;
+//! - `stream`: batches streamed from TFRecord shards (shuffle buffer, worker threads, bad records
+//!   skipped and counted) for datasets that do not fit in memory;
 //! - `intention`: the run's intention points, fitted, saved and loaded;
 //! - `mtr`, `mtr_eval`, `mtr_diagnostics`: MTR's training step and loader, prediction and WOMD
 //!   evaluation, and the picture and probe of a trained model;
@@ -34,6 +36,7 @@ pub mod plot;
 mod progress;
 pub mod recipe;
 pub mod source;
+pub mod stream;
 pub mod trainer;
 
 pub use checkpoint::{latest_checkpoint, CheckpointError, TrainerState};

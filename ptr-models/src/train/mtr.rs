@@ -128,6 +128,30 @@ impl MtrSource {
     }
 }
 
+/// MTR's batches streamed from TFRecord shards (`train::stream`): each batch's decoded scenes
+/// featurised as [`MtrSource`] does (the sample config, with the command visibility at the batch's
+/// progress; the same per-batch RNG), for datasets that do not fit in memory.
+pub fn mtr_stream(
+    sample: SampleConfig,
+    visibility: Option<CommandVisibility>,
+    stream: super::stream::StreamConfig,
+) -> Result<super::stream::StreamSource<MtrBatch, MtrBatchError>, crate::scenario::ScenarioError> {
+    let seed = stream.seed;
+    let template = MtrSource {
+        scenarios: Arc::new(Vec::new()),
+        sample: Arc::new(sample),
+        loader: LoaderConfig::default(),
+        visibility,
+    };
+    super::stream::StreamSource::new(
+        stream,
+        Arc::new(move |scenes: &[Scenario], ctx: &TrainContext, (epoch, b)| {
+            let idx: Vec<usize> = (0..scenes.len()).collect();
+            make_batch(scenes, &template.sample_at(ctx), &idx, seed, epoch, b)
+        }),
+    )
+}
+
 /// The batch `b` of `epoch` (scenario indices `idx`), with the same RNG as
 /// `features::batch::mtr_loader`.
 fn make_batch(
@@ -160,6 +184,7 @@ fn make_batch(
     Ok(Loaded {
         batch: collate(&samples),
         skipped,
+        span: 1,
     })
 }
 

@@ -20,6 +20,10 @@ impl std::fmt::Display for SkippedScene {
 pub struct Loaded<T> {
     pub batch: T,
     pub skipped: Vec<SkippedScene>,
+    /// Batch indices of the source this item stands for: 1, or more where the source merged
+    /// batches that had nothing to train on into this one (`train::stream`); the trainer's
+    /// position in the epoch advances by it.
+    pub span: usize,
 }
 
 impl<T> Loaded<T> {
@@ -28,6 +32,7 @@ impl<T> Loaded<T> {
         Loaded {
             batch,
             skipped: Vec::new(),
+            span: 1,
         }
     }
 }

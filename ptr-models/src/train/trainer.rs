@@ -164,6 +164,9 @@ pub enum TrainError {
         batch: usize,
         source: BoxError,
     },
+    /// The source served no batch of an epoch it said has some (e.g. every shard unreadable).
+    #[error("epoch {epoch}: the data source served no batch")]
+    NoBatches { epoch: u64 },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error("evaluation after epoch {epoch}: {source}")]
@@ -499,13 +502,16 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
             let nb = data.num_batches(epoch);
             let first = self.state.batch_in_epoch;
             let first_ctx = TrainContext::new(self.state.seed, epoch, self.state.step, total);
-            for (off, item) in data.batches(&first_ctx, first).enumerate() {
-                let bi = first + off;
+            let mut next = first;
+            let mut served = 0u64;
+            for item in data.batches(&first_ctx, first) {
+                let bi = next;
                 let loaded = item.map_err(|e| TrainError::Data {
                     epoch,
                     batch: bi,
                     source: Box::new(e),
                 })?;
+                next += loaded.span.max(1);
                 let batch = loaded.batch;
                 for s in &loaded.skipped {
                     if shown < SKIPPED_SHOWN {
@@ -545,7 +551,8 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 drop(grads);
                 let scenes = M::num_scenes(&batch);
                 self.state.step += 1;
-                self.state.batch_in_epoch = bi + 1;
+                self.state.batch_in_epoch = next;
+                served += 1;
                 self.state.scenes_seen += scenes as u64;
                 self.state.skipped_scenes += loaded.skipped.len() as u64;
                 self.losses.push((self.state.step, value));
@@ -553,7 +560,7 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                 window.1 += scenes;
                 window.2 += 1;
                 let every = self.config.log_every.max(1);
-                if self.state.step.is_multiple_of(every) || bi + 1 == nb {
+                if self.state.step.is_multiple_of(every) || next >= nb {
                     let dt = window.0.elapsed().as_secs_f64().max(1e-9);
                     let sps = window.1 as f64 / dt;
                     scalars.insert("lr".into(), lr);
@@ -589,7 +596,12 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
                     break;
                 }
             }
-            if self.state.batch_in_epoch >= nb {
+            // A source that ran out before `nb` batches (a stream whose shards lost records to
+            // corruption) ends its epoch there; one that served nothing at all would loop.
+            if !stop && served == 0 && self.state.batch_in_epoch < nb {
+                return Err(TrainError::NoBatches { epoch });
+            }
+            if self.state.batch_in_epoch >= nb || !stop {
                 self.state.epoch += 1;
                 self.state.batch_in_epoch = 0;
                 let e = self.state.epoch;

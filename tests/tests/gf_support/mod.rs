@@ -147,3 +147,29 @@ pub fn compared_names(f: &TensorFile) -> Vec<String> {
         .cloned()
         .collect()
 }
+
+/// The fixture cut to its first `k` samples: every tensor whose leading dim is the batch
+/// (`input.ego`'s) keeps its first `k` rows (the eval forward treats samples independently).
+pub fn first_samples(f: &TensorFile, k: usize) -> TensorFile {
+    use ptr_core::record::HostData;
+    let b = f.get("input.ego").expect("input.ego").shape[0];
+    let cut = |t: &HostTensor| -> HostTensor {
+        if t.shape.first() != Some(&b) {
+            return t.clone();
+        }
+        let per: usize = t.shape[1..].iter().product();
+        let n = k * per;
+        let mut shape = t.shape.clone();
+        shape[0] = k;
+        let data = match &t.data {
+            HostData::F32(v) => HostData::F32(v[..n].to_vec()),
+            HostData::F64(v) => HostData::F64(v[..n].to_vec()),
+            HostData::I64(v) => HostData::I64(v[..n].to_vec()),
+        };
+        HostTensor { shape, data }
+    };
+    TensorFile {
+        tensors: f.tensors.iter().map(|(n, t)| (n.clone(), cut(t))).collect(),
+        metadata: f.metadata.clone(),
+    }
+}

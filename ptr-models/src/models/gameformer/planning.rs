@@ -231,6 +231,7 @@ pub(crate) mod tests {
             dropout: 0.0,
             shared_fusion: true,
             query_residual: true,
+            kinematic_anchor: true,
             components: ComponentsConfig::default(),
         };
         let feats = PlanningConfig {

@@ -80,6 +80,7 @@ pub fn make_planning_batch(
     Ok(Loaded {
         batch: collate_planning(&samples, commands, lane_cfg.map(|_| &lanes[..])),
         skipped,
+        span: 1,
     })
 }
 
