@@ -7,7 +7,9 @@
 //! `tiny` MTR for 480 steps, about two minutes), ending with one JSON line `{"model": {...},
 //! "constant_velocity": {...}, "headline": {...}, "skipped_scenes": {"train": n, "eval": m}}`.
 //! Flags (`ptr_examples::cli::train_args`): `--recipe NAME|FILE` and the flags overriding its
-//! fields, `--data GLOB` / `--val GLOB` (WOMD shards, decoded into memory: a few shards), `--config
+//! fields, `--data GLOB` / `--val GLOB` (WOMD shards, decoded into memory: a few shards; with
+//! `--stream` streamed instead, for a whole split: `--shuffle-buffer`, `--steps-per-epoch`,
+//! `--data-workers`; without `--val` the last shard is held out), `--config
 //! NAME|FILE`, `--resume DIR`, `--out DIR`, `--breakdown` (metrics per behaviour and object type);
 //! `--features wgpu` (a cargo feature) trains on the wgpu backend.
 
@@ -51,6 +53,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         out,
         resume,
         progress: true,
+        stream: run.stream.clone().map(|s| a.stream_config(&recipe, s)),
     };
     let r = train_model::<B>(&job, &train, &val)?;
     eprintln!("{}", r.summary);

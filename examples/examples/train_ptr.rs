@@ -60,6 +60,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             out: &out,
             resume: resume.as_deref(),
             progress: true,
+            stream: run.stream.clone().map(|s| a.stream_config(&recipe, s)),
         };
         let r = train_model::<B>(&job, train, val)?;
         eprintln!("{name}: {}", r.summary);

@@ -55,6 +55,7 @@ pub fn run_row(
         out: dir,
         resume,
         progress: false,
+        stream: None,
     };
     let r = train_model::<B>(&job, data.train, data.val)?;
     // The paper's ablations score marginal prediction with every command Unknown; planning gives

@@ -710,3 +710,85 @@ fn ptr_small_and_full_save_load_and_predict_identically() {
         s::assert_same_predictions(&m, &back, &s::batch(&scenes, &sc));
     }
 }
+
+/// Training streamed from shards (`train::stream`, `train_mtr --stream`): one shard has a record
+/// whose payload is overwritten in the middle (its data checksum fails). The run completes, the
+/// bad record is skipped and counted, and a run stopped after 3 steps and resumed from its
+/// checkpoint continues with the losses of the uninterrupted run (the resumed stream reads past
+/// the trained batches' records without decoding them).
+#[test]
+fn streamed_training_skips_a_corrupt_record_and_resumes_exactly() {
+    use ptr_models::scenario::write_scenarios;
+    use ptr_models::train::mtr::mtr_stream;
+    use ptr_models::train::stream::StreamConfig;
+    let scenes = s::scenes(8, 4);
+    let dir = tmpdir();
+    let shards: Vec<_> = (0..2)
+        .map(|i| dir.path().join(format!("shard-{i}.tfrecord")))
+        .collect();
+    write_scenarios(&shards[0], &scenes[..4]).unwrap();
+    write_scenarios(&shards[1], &scenes[4..]).unwrap();
+    let mut bytes = std::fs::read(&shards[1]).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid..mid + 64].fill(0xAA);
+    std::fs::write(&shards[1], bytes).unwrap();
+    let sc = s::sample_config(32);
+    let cfg = MtrConfig::tiny();
+    let ip = s::intention(&scenes, &sc, 16);
+    let dev = Default::default();
+    let stream = || {
+        let c = StreamConfig {
+            shards: shards.clone(),
+            batch_size: 2,
+            shuffle_buffer: 3,
+            seed: 4,
+            workers: 2,
+            prefetch: 2,
+            batches_per_epoch: None,
+        };
+        mtr_stream(sc.clone(), None, c).unwrap()
+    };
+    let tcfg = |out: &std::path::Path, max_steps: Option<u64>| TrainerConfig {
+        epochs: 2,
+        lr: 1e-3,
+        seed: 5,
+        max_steps,
+        out_dir: Some(out.to_path_buf()),
+        progress: false,
+        ..TrainerConfig::default()
+    };
+    let (full_tmp, part_tmp) = (tmpdir(), tmpdir());
+    let src = stream();
+    let mut full = Trainer::new(
+        cfg.init::<B>(ip.clone(), &dev, 2),
+        tcfg(full_tmp.path(), None),
+    )
+    .unwrap();
+    full.fit(&src, &mut |_, _| Ok(BTreeMap::new())).unwrap();
+    assert_eq!(src.num_batches(0), 4, "8 records framed");
+    // The corrupt record, once per epoch; every other scene trained on.
+    assert_eq!(src.bad_records(), 2);
+    assert_eq!(full.state.skipped_scenes, 2);
+    assert_eq!(full.state.scenes_seen, 14);
+    let mut first = Trainer::new(
+        cfg.init::<B>(ip.clone(), &dev, 2),
+        tcfg(part_tmp.path(), Some(3)),
+    )
+    .unwrap();
+    first
+        .fit(&stream(), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    drop(first);
+    let mut resumed = Trainer::resume(
+        cfg.init::<B>(ip, &dev, 77),
+        tcfg(part_tmp.path(), None),
+        &part_tmp.path().join("checkpoints"),
+        &dev,
+    )
+    .unwrap();
+    resumed
+        .fit(&stream(), &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap();
+    assert_eq!(full.losses.len(), resumed.state.step as usize);
+    assert_eq!(resumed.losses, full.losses[3..].to_vec());
+}

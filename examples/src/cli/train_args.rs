@@ -7,7 +7,8 @@ use std::path::PathBuf;
 
 use ptr_models::models::mtr::MtrConfig;
 use ptr_models::planning::{CommandStrategy, CommandVisibility, CommandsConfig, ComponentConfig};
-use ptr_models::train::data::{run_data, DataError, RunData};
+use ptr_models::train::data::{run_data, stream_run_data, DataError, RunData};
+use ptr_models::train::stream::StreamConfig;
 use ptr_models::train::{Recipe, RecipeError, Schedule};
 
 #[derive(clap::Args, Debug)]
@@ -18,6 +19,20 @@ pub struct TrainArgs {
     /// Held-out shards (glob); default: the last 10 % of --data, or synthetic held-out scenes.
     #[arg(long)]
     pub val: Option<String>,
+    /// Stream --data instead of decoding it into memory (`train::stream`: seeded shard order and
+    /// shuffle buffer, worker threads, bad records skipped and counted); without --val the last
+    /// shard is held out.
+    #[arg(long, requires = "data")]
+    pub stream: bool,
+    /// With --stream: raw records held for shuffling.
+    #[arg(long, default_value_t = 256)]
+    pub shuffle_buffer: usize,
+    /// With --stream: batches per epoch (default: one pass over the shards, counted at start).
+    #[arg(long)]
+    pub steps_per_epoch: Option<usize>,
+    /// With --stream: decoding and featurising threads.
+    #[arg(long, default_value_t = 2)]
+    pub data_workers: usize,
     /// Model config: full, official-small, small, tiny or a JSON file (default: the recipe's).
     #[arg(long)]
     pub config: Option<String>,
@@ -145,7 +160,23 @@ impl TrainArgs {
     pub fn run_data(&self, recipe: &Recipe) -> Result<RunData, DataError> {
         let (train, val) = (recipe.train_scenes, recipe.val_scenes);
         let (data, held_out) = (self.data.as_deref(), self.val.as_deref());
-        run_data(data, held_out, &self.out, train, val, self.seed)
+        match (self.stream, data) {
+            (true, Some(d)) => stream_run_data(d, held_out, train),
+            _ => run_data(data, held_out, &self.out, train, val, self.seed),
+        }
+    }
+
+    /// The stream of a `--stream` run over `shards` (the recipe's batch size, `--seed`).
+    pub fn stream_config(&self, recipe: &Recipe, shards: Vec<PathBuf>) -> StreamConfig {
+        StreamConfig {
+            shards,
+            batch_size: recipe.batch_size,
+            shuffle_buffer: self.shuffle_buffer,
+            seed: self.seed,
+            workers: self.data_workers,
+            prefetch: 2,
+            batches_per_epoch: self.steps_per_epoch,
+        }
     }
 
     /// With `--commands`: the command component added to `cfg` (its strategy, command points and

@@ -16,9 +16,11 @@ use ptr_models::models::mtr::{Mtr, MtrConfig};
 use ptr_models::planning::CommandVisibility;
 use ptr_models::scenario::Scenario;
 use ptr_models::train::intention::run_intention_table;
+use ptr_models::train::mtr::mtr_stream;
 use ptr_models::train::mtr_eval::MtrEvaluation;
+use ptr_models::train::stream::StreamConfig;
 use ptr_models::train::trainer::LrGroups;
-use ptr_models::train::{evaluate_mtr, evaluate_planning, MtrSource, Recipe, Trainer};
+use ptr_models::train::{evaluate_mtr, evaluate_planning, BoxError, MtrSource, Recipe, Trainer};
 
 /// The training backend of the examples, chosen by cargo feature: the CPU backend by default,
 /// wgpu with `--features wgpu` (autodiff on top of either).
@@ -83,6 +85,9 @@ pub struct TrainJob<'a> {
     pub resume: Option<&'a Path>,
     /// The trainer's own progress bar / lines (off when a caller shows its own progress).
     pub progress: bool,
+    /// Stream the training shards instead of the in-memory scenes (`--stream`); the scenes given
+    /// to [`train_model`] then only fit the intention points.
+    pub stream: Option<StreamConfig>,
 }
 
 /// Trains `job.cfg` on `train` under `job.out`, resuming from `job.resume` when given; evaluates
@@ -110,21 +115,33 @@ pub fn train_model<B: AutodiffBackend>(
         let g = LrGroups::<B>::snapshot(&tcfg.lr_multipliers, &model);
         eprintln!("lr groups: {:?}", g.paths());
     }
-    let mut source = MtrSource::new(
-        train.to_vec(),
-        feats.train.clone(),
-        recipe.loader_config(seed),
-    );
-    source.visibility = feats.visibility.clone();
     let mut trainer = match resume {
         Some(dir) => Trainer::resume(model, tcfg, dir, &device)?,
         None => Trainer::new(model, tcfg)?,
     };
     let (t0, scenes0) = (Instant::now(), trainer.state.scenes_seen);
     let eval_set: Vec<_> = val.iter().take(recipe.eval_scenes).cloned().collect();
-    trainer.fit(&source, &mut |m, _| {
+    let mut eval = |m: &Mtr<B>, _| -> Result<_, BoxError> {
         Ok(evaluate_mtr(m, &eval_set, &feats.unknown, 8)?.logged_metrics())
-    })?;
+    };
+    match &job.stream {
+        Some(sc) => {
+            let source = mtr_stream(feats.train.clone(), feats.visibility.clone(), sc.clone())?;
+            let (n, shards) = (source.records(), sc.shards.len());
+            eprintln!("streaming {n} records of {shards} shards");
+            trainer.fit(&source, &mut eval)?;
+            eprintln!("stream: {} bad records skipped", source.bad_records());
+        }
+        None => {
+            let mut source = MtrSource::new(
+                train.to_vec(),
+                feats.train.clone(),
+                recipe.loader_config(seed),
+            );
+            source.visibility = feats.visibility.clone();
+            trainer.fit(&source, &mut eval)?;
+        }
+    }
     let scenes = trainer.state.scenes_seen - scenes0;
     let train_seconds = t0.elapsed().as_secs_f64();
     let summary = trainer.summary(scenes, train_seconds);

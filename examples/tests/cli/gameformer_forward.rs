@@ -43,6 +43,92 @@ fn fails(args: &[&str]) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// The fixture's `input.*` alone in `dir/inputs.safetensors`, so every output comes from the model.
+fn inputs_only(want: &TensorFile, dir: &std::path::Path) -> std::path::PathBuf {
+    let inputs = TensorFile {
+        tensors: want
+            .tensors
+            .iter()
+            .filter(|(k, _)| k.starts_with("input."))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
+        metadata: want.metadata.clone(),
+    };
+    let in_path = dir.join("inputs.safetensors");
+    write_safetensors(&in_path, &inputs).unwrap();
+    in_path
+}
+
+/// A training run's directory (the trainer's layout: `checkpoints/ckpt-*/{model.safetensors,
+/// config.json, ...}`, here holding the official weights at step 0) is a `--weights` of its own:
+/// no `--config`, and the outputs are the official ones.
+#[test]
+fn forward_gameformer_reads_a_training_run_directory() {
+    use ptr_core::prelude::{AdamW, AdamWConfig};
+    use ptr_models::models::gameformer::official::load_official_state_dict;
+    use ptr_models::models::gameformer::GameFormerConfig;
+    use ptr_models::train::checkpoint::{save_checkpoint, TrainerState};
+    let (Some(weights), Some(scene)) = (
+        require_fixture("gameformer/gf_seed0.safetensors"),
+        require_fixture("gameformer/637f20cafde22ff8.safetensors"),
+    ) else {
+        return;
+    };
+    let tmp = tmpdir();
+    let want = read_safetensors(&scene).unwrap();
+    let in_path = inputs_only(&want, tmp.path());
+    let cfg = GameFormerConfig::official();
+    let mut m = cfg
+        .init::<ptr_backend_cpu::CpuAutodiff<f32>>(&Default::default(), 0)
+        .unwrap();
+    load_official_state_dict(&mut m, &weights).unwrap();
+    let run = tmp.path().join("run");
+    save_checkpoint(
+        &run.join("checkpoints"),
+        &m,
+        &AdamW::new(AdamWConfig::default()),
+        &TrainerState::new(0),
+        &serde_json::to_string(&cfg).unwrap(),
+    )
+    .unwrap();
+    let out_path = tmp.path().join("out.safetensors");
+    let arg = |p: &std::path::Path| p.to_str().unwrap().to_string();
+    let (r, i, o) = (arg(&run), arg(&in_path), arg(&out_path));
+    ptr(&[
+        "forward",
+        "--model",
+        "gameformer",
+        "--weights",
+        &r,
+        "--inputs",
+        &i,
+        "--out",
+        &o,
+    ]);
+    let got = read_safetensors(&out_path).unwrap();
+    for key in [
+        "enc.encodings",
+        "dec.level4.interactions",
+        "dec.level4.scores",
+    ] {
+        let d = max_dev(got.get(key).unwrap(), want.get(key).unwrap());
+        assert!(d <= atol(key), "{key}: {d:.2e}");
+    }
+    // A directory that is no checkpoint names what is missing.
+    let e = fails(&[
+        "forward",
+        "--model",
+        "gameformer",
+        "--weights",
+        &arg(tmp.path()),
+        "--inputs",
+        &i,
+        "--out",
+        &o,
+    ]);
+    assert!(e.contains("no checkpoint"), "{e}");
+}
+
 #[test]
 fn forward_gameformer_reproduces_the_official_outputs() {
     let (Some(weights), Some(scene)) = (
@@ -53,18 +139,7 @@ fn forward_gameformer_reproduces_the_official_outputs() {
     };
     let tmp = tmpdir();
     let want = read_safetensors(&scene).unwrap();
-    // Only the inputs travel, so every output comes from the model.
-    let inputs = TensorFile {
-        tensors: want
-            .tensors
-            .iter()
-            .filter(|(k, _)| k.starts_with("input."))
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect(),
-        metadata: want.metadata.clone(),
-    };
-    let in_path = tmp.path().join("inputs.safetensors");
-    write_safetensors(&in_path, &inputs).unwrap();
+    let in_path = inputs_only(&want, tmp.path());
     let out_path = tmp.path().join("out.safetensors");
     let (w, i, o) = (
         weights.to_str().unwrap(),
@@ -164,7 +239,7 @@ fn forward_gameformer_reproduces_the_official_outputs() {
 
     // Bad inputs name the file and the tensor.
     let bad_input = |name: &str, edit: &dyn Fn(&mut TensorFile)| {
-        let mut file = inputs.clone();
+        let mut file = read_safetensors(&in_path).unwrap();
         edit(&mut file);
         let path = tmp.path().join(name);
         write_safetensors(&path, &file).unwrap();

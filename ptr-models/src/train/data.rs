@@ -1,7 +1,9 @@
 //! The scenes of a training run: WOMD shards by glob (every scene decoded into memory: the loader
 //! shuffles over the whole set, so use a glob of a few shards, not a whole split), or a synthetic
 //! world written once under the run's directory and reused, and the held-out split (the last 10 %
-//! of the training glob when no held-out glob is given).
+//! of the training glob when no held-out glob is given). [`stream_run_data`] is the streaming
+//! variant for datasets that do not fit in memory (`train::stream`): the training shards are only
+//! listed, a bounded sample of them is read (intention points), and the held-out scenes are loaded.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -14,6 +16,10 @@ pub enum DataError {
     /// A record of the glob could not be read (the error names file and record).
     #[error("{glob}: {source}")]
     Read { glob: String, source: ScenarioError },
+    #[error(
+        "{glob}: one shard cannot be split into streamed training and held-out scenes; give --val"
+    )]
+    SingleShard { glob: String },
     #[error("synthetic scenes in {}: {source}", dir.display())]
     Synthetic { dir: PathBuf, source: ScenarioError },
     #[error("{}: {source}", path.display())]
@@ -77,9 +83,50 @@ pub fn split_held_out(scenes: &mut Vec<Scenario>) -> Vec<Scenario> {
 /// The training and held-out scenes of a run, and what was done to get them (log lines, the last
 /// one the counts).
 pub struct RunData {
+    /// The training scenes; when streaming, only the first scenes of the training shards (a sample
+    /// for the intention points).
     pub train: Vec<Scenario>,
     pub val: Vec<Scenario>,
     pub notes: Vec<String>,
+    /// The training shards, when the run streams them (`stream_run_data`).
+    pub stream: Option<Vec<PathBuf>>,
+}
+
+/// A streaming run's data: the shards of `data` to stream, the held-out scenes of `val` (or, without
+/// it, the last shard of `data`, held out of the stream; an error with a single shard), and the
+/// first `sample` scenes of the training shards in file order (bad records skipped).
+pub fn stream_run_data(data: &str, val: Option<&str>, sample: usize) -> Result<RunData, DataError> {
+    let read = |glob: &str| {
+        let glob = glob.to_string();
+        move |source| DataError::Read { glob, source }
+    };
+    let mut shards = crate::scenario::glob_files(data).map_err(read(data))?;
+    let val = match val {
+        Some(v) => load_glob(v)?,
+        None if shards.len() > 1 => {
+            let last = shards.pop().expect("more than one shard");
+            let g = last.display().to_string();
+            load_glob(&g)?
+        }
+        None => return Err(DataError::SingleShard { glob: data.into() }),
+    };
+    let train: Vec<Scenario> = DatasetReader::from_files(shards.clone())
+        .skip_bad(true)
+        .filter_map(Result::ok)
+        .take(sample)
+        .collect();
+    let notes = vec![format!(
+        "streaming {} training shards ({} scenes read for the intention points), {} held-out scenes",
+        shards.len(),
+        train.len(),
+        val.len()
+    )];
+    Ok(RunData {
+        train,
+        val,
+        notes,
+        stream: Some(shards),
+    })
 }
 
 /// With `data`: its scenes, held out from `val` or else the last 10 % of `data`. Without: the
@@ -104,6 +151,7 @@ pub fn run_data(
                 train,
                 val,
                 notes: Vec::new(),
+                stream: None,
             }
         }
         None => {
@@ -113,6 +161,7 @@ pub fn run_data(
                 train,
                 val,
                 notes: vec![a, b],
+                stream: None,
             }
         }
     };
