@@ -588,8 +588,10 @@ mod overfit {
     }
 
     /// Trainability of the whole path (features, model, level-k loss, backward, AdamW with the
-    /// output lr groups): on one batch, the ego's 2 s endpoint (about 10 m ahead) is learnt to
-    /// under 0.5 m in 150 steps (measured 0.12 m; without the groups 7.1 m: the heads' scale).
+    /// output lr groups): on one batch, the ego's 2 s endpoint (4.6 m off in the untrained model,
+    /// whose means start at the constant-velocity rollout: the lite's kinematic anchor; without it
+    /// about 10 m) is learnt to under 0.5 m in 150 steps (measured 0.03 m; 0.12 m without the
+    /// anchor, and 7.1 m without the groups: the heads' scale).
     #[test]
     fn one_batch_is_learnt_with_the_output_lr_groups() {
         type A = Autodiff<CpuBackend<f32>>;
@@ -613,7 +615,7 @@ mod overfit {
         let (_, _, out) = gameformer_loss(&m, &b, &ctx);
         let end = ego_min_fde(&out, &gt);
         assert!(
-            start > 5.0 && end < 0.5,
+            start > 2.0 && end < 0.5,
             "ego min FDE {start:.2} -> {end:.2} m"
         );
     }
