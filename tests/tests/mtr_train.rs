@@ -791,4 +791,32 @@ fn streamed_training_skips_a_corrupt_record_and_resumes_exactly() {
         .unwrap();
     assert_eq!(full.losses.len(), resumed.state.step as usize);
     assert_eq!(resumed.losses, full.losses[3..].to_vec());
+
+    // A stream that can serve nothing (its one shard is not a TFRecord) is an error naming the
+    // epoch, not an endless loop.
+    let junk = dir.path().join("junk.tfrecord");
+    std::fs::write(&junk, b"not a tfrecord at all").unwrap();
+    let nothing = mtr_stream(
+        sc.clone(),
+        None,
+        StreamConfig {
+            shards: vec![junk],
+            batch_size: 2,
+            shuffle_buffer: 3,
+            seed: 4,
+            workers: 1,
+            prefetch: 1,
+            batches_per_epoch: Some(2),
+        },
+    )
+    .unwrap();
+    let mut t = Trainer::new(
+        cfg.init::<B>(s::intention(&scenes, &sc, 16), &dev, 2),
+        tcfg(tmpdir().path(), None),
+    )
+    .unwrap();
+    let e = t
+        .fit(&nothing, &mut |_, _| Ok(BTreeMap::new()))
+        .unwrap_err();
+    assert!(matches!(e, TrainError::NoBatches { epoch: 0 }), "{e}");
 }

@@ -181,11 +181,7 @@ fn make_batch(
             failures: skipped,
         });
     }
-    Ok(Loaded {
-        batch: collate(&samples),
-        skipped,
-        span: 1,
-    })
+    Ok(Loaded::new(collate(&samples), skipped))
 }
 
 impl BatchSource<MtrBatch> for MtrSource {

@@ -29,9 +29,14 @@ pub struct Loaded<T> {
 impl<T> Loaded<T> {
     /// A batch nothing was dropped from.
     pub fn whole(batch: T) -> Self {
+        Self::new(batch, Vec::new())
+    }
+
+    /// One batch of the source and the scenes dropped from it.
+    pub fn new(batch: T, skipped: Vec<SkippedScene>) -> Self {
         Loaded {
             batch,
-            skipped: Vec::new(),
+            skipped,
             span: 1,
         }
     }

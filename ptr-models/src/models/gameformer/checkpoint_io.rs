@@ -45,7 +45,16 @@ pub fn load_gameformer<B: Backend>(
     weights: &Path,
     device: &B::Device,
 ) -> Result<GameFormer<B>, GameFormerCheckpointError> {
-    let cfg_path = config_path(weights);
+    load_files(weights, config_path(weights), device)
+}
+
+/// The model of config file `cfg_path` (strict), with the weights of `weights` (strict keys and
+/// shapes).
+fn load_files<B: Backend>(
+    weights: &Path,
+    cfg_path: PathBuf,
+    device: &B::Device,
+) -> Result<GameFormer<B>, GameFormerCheckpointError> {
     let cfg: GameFormerConfig = load_config(&cfg_path)?;
     let mut model = cfg
         .init(device, 0)
@@ -90,13 +99,5 @@ pub fn load_gameformer_checkpoint<B: Backend>(
     device: &B::Device,
 ) -> Result<GameFormer<B>, GameFormerCheckpointError> {
     let (weights, cfg_path) = gameformer_checkpoint_files(dir)?;
-    let cfg: GameFormerConfig = load_config(&cfg_path)?;
-    let mut model = cfg
-        .init(device, 0)
-        .map_err(|source| GameFormerCheckpointError::Config {
-            path: cfg_path,
-            source,
-        })?;
-    load_module(&mut model, &weights, &KeyMap::new(), LoadOptions::strict())?;
-    Ok(model)
+    load_files(&weights, cfg_path, device)
 }

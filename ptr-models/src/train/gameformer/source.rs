@@ -77,11 +77,10 @@ pub fn make_planning_batch(
             failures: skipped,
         });
     }
-    Ok(Loaded {
-        batch: collate_planning(&samples, commands, lane_cfg.map(|_| &lanes[..])),
+    Ok(Loaded::new(
+        collate_planning(&samples, commands, lane_cfg.map(|_| &lanes[..])),
         skipped,
-        span: 1,
-    })
+    ))
 }
 
 impl BatchSource<GameFormerBatch> for GameFormerSource {
