@@ -1,6 +1,6 @@
 //! Performance benchmark (DESIGN.md section 11): prints ONE JSON object of timings.
 //!
-//! `cargo run --release -p ptr-examples --example bench [-- --only matmul|gemm|encoder|data|features|planning|gameformer]`
+//! `cargo run --release -p ptr-examples --example bench [-- --only matmul|gemm|encoder|data|features|planning|gameformer|model]`
 //!
 //! Sections are listed in `SECTIONS`; each adds its keys to the shared JSON map, so other parts of
 //! the project (data decode, features) add a section by appending a `(name, fn)` entry.
@@ -38,6 +38,7 @@ const SECTIONS: &[Section] = &[
     ("features", bench_features),
     ("planning", bench_planning),
     ("gameformer", bench_gameformer),
+    ("model", ptr_examples::bench_model::bench_model),
 ];
 
 /// Inserts `(key, value)` pairs measured by a library bench function.
@@ -284,6 +285,17 @@ fn round2(v: f64) -> f64 {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--model-child") {
+        // One measurement of the `model` section in its own process (its peak RSS is the row's).
+        match ptr_examples::bench_model::model_child::<Bwd>(&args[i + 1..]) {
+            Ok(m) => println!("{}", Value::Object(m)),
+            Err(e) => {
+                eprintln!("bench --model-child: {e}");
+                std::process::exit(2);
+            }
+        }
+        return;
+    }
     let only = args
         .iter()
         .position(|a| a == "--only")
