@@ -78,6 +78,7 @@ fn main() {
                             p(&v),
                             index.primitive().clone(),
                             scale,
+                            None,
                         )
                     } else {
                         composite_local::gather_attention::<A>(
@@ -86,6 +87,7 @@ fn main() {
                             p(&v),
                             index.primitive().clone(),
                             scale,
+                            None,
                         )
                     };
                     let y = Tensor::<A, 4>::from_primitive(y);

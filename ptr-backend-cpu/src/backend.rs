@@ -348,8 +348,9 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         v: CpuTensor<E>,
         index: CpuTensor<i64>,
         scale: f64,
+        drop: Option<CpuTensor<E>>,
     ) -> CpuTensor<E> {
-        local_attention::gather_attention(&q, &k, &v, &index, scale)
+        local_attention::gather_attention(&q, &k, &v, &index, scale, drop.as_ref())
     }
     fn float_gather_attention_backward(
         q: CpuTensor<E>,
@@ -357,9 +358,10 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         v: CpuTensor<E>,
         index: CpuTensor<i64>,
         scale: f64,
+        drop: Option<CpuTensor<E>>,
         g: CpuTensor<E>,
     ) -> (CpuTensor<E>, CpuTensor<E>, CpuTensor<E>) {
-        local_attention::gather_attention_backward(&q, &k, &v, &index, scale, &g)
+        local_attention::gather_attention_backward(&q, &k, &v, &index, scale, drop.as_ref(), &g)
     }
     fn float_attention(
         q: CpuTensor<E>,

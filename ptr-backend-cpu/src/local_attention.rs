@@ -5,6 +5,8 @@
 //! values. The backward recomputes the weights and scatter-accumulates into dk / dv; to avoid
 //! races, each work unit (a sample, or a slice of one sample's queries when there are fewer
 //! samples than threads) accumulates into its own per-sample buffers, summed afterwards.
+//! Dropout enters as a given multiplier `drop [b, n, K, h]` of the weights, so training takes the
+//! same kernels as evaluation.
 
 use crate::backend::CpuBackend;
 use crate::element::CpuFloat;
@@ -26,6 +28,19 @@ fn dims<E: CpuFloat>(
         panic!("gather_attention: index {bad} out of range for {m} keys (-1 = none)");
     }
     d
+}
+
+/// The dropout multiplier's data, checked to be `[b, n, K, h]`.
+#[track_caller]
+fn drop_data<E: CpuFloat>(drop: Option<&CpuTensor<E>>, want: [usize; 4]) -> Option<&[E]> {
+    drop.map(|d| {
+        assert_eq!(
+            d.shape, want,
+            "gather_attention: drop mask {:?} is not [b, n, K, h] = {want:?}",
+            d.shape
+        );
+        d.data()
+    })
 }
 
 #[inline]
@@ -80,8 +95,10 @@ pub fn gather_attention<E: CpuFloat>(
     v: &CpuTensor<E>,
     index: &CpuTensor<i64>,
     scale: f64,
+    drop: Option<&CpuTensor<E>>,
 ) -> CpuTensor<E> {
     let (b, n, kk, m, h, e, ev) = dims(q, k, v, index);
+    let dd = drop_data(drop, [b, n, kk, h]);
     let mut out = vec![E::zero(); b * n * h * ev];
     if out.is_empty() {
         return CpuTensor::new(out, vec![b, n, h, ev]);
@@ -96,6 +113,11 @@ pub fn gather_attention<E: CpuFloat>(
             for hh in 0..h {
                 let qh = &qd[(r * h + hh) * e..(r * h + hh + 1) * e];
                 weights(idx, qh, scale, kd, s * m, h, hh, w);
+                if let Some(dd) = dd {
+                    for (j, wj) in w.iter_mut().enumerate() {
+                        *wj = *wj * dd[(r * kk + j) * h + hh];
+                    }
+                }
                 let oh = &mut o[hh * ev..(hh + 1) * ev];
                 for (&i, &wj) in idx.iter().zip(w.iter()) {
                     if i < 0 || wj == E::zero() {
@@ -119,9 +141,11 @@ pub fn gather_attention_backward<E: CpuFloat>(
     v: &CpuTensor<E>,
     index: &CpuTensor<i64>,
     scale: f64,
+    drop: Option<&CpuTensor<E>>,
     g: &CpuTensor<E>,
 ) -> (CpuTensor<E>, CpuTensor<E>, CpuTensor<E>) {
     let (b, n, kk, m, h, e, ev) = dims(q, k, v, index);
+    let dd = drop_data(drop, [b, n, kk, h]);
     assert_eq!(
         g.shape,
         vec![b, n, h, ev],
@@ -174,12 +198,15 @@ pub fn gather_attention_backward<E: CpuFloat>(
                             continue;
                         }
                         let vr = ((s * m + ij as usize) * h + hh) * ev;
-                        dw[j] = dot(gh, &vd[vr..vr + ev]);
+                        // The weight that reached v is w_j d_j (d_j = 1 without dropout).
+                        let dj = dd.map_or(E::one(), |dd| dd[(r * kk + j) * h + hh]);
+                        dw[j] = dot(gh, &vd[vr..vr + ev]) * dj;
                         wdw += w[j] * dw[j];
-                        // dv[row] += w_j g
+                        // dv[row] += w_j d_j g
+                        let wj = w[j] * dj;
                         let lr = (ij as usize * h + hh) * ev;
                         for (d, &gg) in dv[lr..lr + ev].iter_mut().zip(gh) {
-                            *d += w[j] * gg;
+                            *d += wj * gg;
                         }
                     }
                     let dqh = &mut dq[((i - a) * h + hh) * e..((i - a) * h + hh + 1) * e];

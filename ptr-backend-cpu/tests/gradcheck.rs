@@ -450,6 +450,37 @@ fn composites() -> Rules {
                 p(t4(&x[2], [2, 4, 2, 2])),
                 idx.into_primitive(),
                 0.7,
+                None,
+            )))
+        },
+    ));
+    // The same with a dropout multiplier on the weights (dropped and doubled entries).
+    all.extend(check::<C>(
+        "gather_attention with dropout",
+        &[
+            r(&[2, 3, 2, 3], 55),
+            r(&[2, 4, 2, 3], 56),
+            r(&[2, 4, 2, 2], 57),
+        ],
+        &DEV,
+        |x| {
+            let idx = IntTensor::<A, 3>::from_vec(
+                vec![0, 2, -1, 1, 1, 3, -1, -1, -1, 3, 0, 1, 2, -1, 0, 1, 2, 3],
+                [2, 3, 3],
+                &DEV,
+            );
+            let drop: Vec<f64> = (0..36)
+                .map(|i| if i % 4 == 1 { 0.0 } else { 2.0 })
+                .collect();
+            let drop = Tensor::<A, 4>::from_vec(drop, [2, 3, 3, 2], &DEV);
+            let p = |t: Tensor<A, 4>| t.into_primitive();
+            flat(Tensor::<A, 4>::from_primitive(A::float_gather_attention(
+                p(t4(&x[0], [2, 3, 2, 3])),
+                p(t4(&x[1], [2, 4, 2, 3])),
+                p(t4(&x[2], [2, 4, 2, 2])),
+                idx.into_primitive(),
+                0.7,
+                Some(p(drop)),
             )))
         },
     ));

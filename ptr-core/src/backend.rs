@@ -299,15 +299,18 @@ pub trait Backend: Clone + Copy + Default + Debug + Send + Sync + 'static {
     /// Gather attention (MTR's local and collected-map attention, `composite_local`):
     /// `softmax_K(scale * q . k[index]) . v[index]` with `q [b, n, h, e]`, `k [b, m, h, e]`,
     /// `v [b, m, h, ev]`, `index [b, n, K]` local to each sample (`-1` = none) -> `[b, n, h, ev]`;
-    /// a query without keys gives zeros. Default: gathers the rows (materialising `[b, n, K, h, e]`).
+    /// a query without keys gives zeros. `drop [b, n, K, h]`, when given, multiplies the weights
+    /// after the softmax (dropout's scaled keep mask, drawn by the caller). Default: gathers the
+    /// rows (materialising `[b, n, K, h, e]`).
     fn float_gather_attention(
         q: Self::FloatPrim,
         k: Self::FloatPrim,
         v: Self::FloatPrim,
         index: Self::IntPrim,
         scale: f64,
+        drop: Option<Self::FloatPrim>,
     ) -> Self::FloatPrim {
-        crate::composite_local::gather_attention::<Self>(q, k, v, index, scale)
+        crate::composite_local::gather_attention::<Self>(q, k, v, index, scale, drop)
     }
     /// Gradients `(dq, dk, dv)` of [`Backend::float_gather_attention`] for upstream `g`.
     fn float_gather_attention_backward(
@@ -316,9 +319,10 @@ pub trait Backend: Clone + Copy + Default + Debug + Send + Sync + 'static {
         v: Self::FloatPrim,
         index: Self::IntPrim,
         scale: f64,
+        drop: Option<Self::FloatPrim>,
         g: Self::FloatPrim,
     ) -> (Self::FloatPrim, Self::FloatPrim, Self::FloatPrim) {
-        crate::composite_local::gather_attention_backward::<Self>(q, k, v, index, scale, g)
+        crate::composite_local::gather_attention_backward::<Self>(q, k, v, index, scale, drop, g)
     }
 
     // ---------------------------------------------------------------- int

@@ -6,6 +6,8 @@
 //! `index[s, i, :]` of its own sample's keys and values (`-1` = no key).
 //!
 //! It materialises the gathered keys and values `[b, n, K, h, e]`; a fused kernel avoids that.
+//! Dropout on the weights is a given multiplier `drop [b, n, K, h]` (the scaled keep mask), so the
+//! fused kernels need not draw random numbers and the caller's RNG stream decides the mask.
 
 use crate::backend::{Backend, FloatPrim, IntPrim};
 use crate::element::FloatElement;
@@ -99,31 +101,53 @@ fn gather<B: Backend>(
     Gathered { kg, vg, w, rows }
 }
 
-/// `softmax_K(scale * q . k[index]) . v[index]`: `q [b, n, h, e]`, `k [b, m, h, e]`,
-/// `v [b, m, h, ev]`, `index [b, n, K]` local to each sample (`-1` = none) -> `[b, n, h, ev]`;
-/// a query without any key gives zeros.
+/// The weights times `drop [b, n, K, h]` (reshaped to the weights' `[b, n, K, h, 1]`), if given.
+fn dropped<B: Backend>(w: FloatPrim<B>, drop: Option<FloatPrim<B>>) -> FloatPrim<B> {
+    match drop {
+        None => w,
+        Some(d) => {
+            let shape = B::float_shape(&w);
+            let want = &shape[..4];
+            assert_eq!(
+                B::float_shape(&d),
+                want,
+                "gather_attention: drop mask {:?} is not [b, n, K, h] = {want:?}",
+                B::float_shape(&d)
+            );
+            B::float_binary(w, B::float_reshape(d, &shape), BinaryOp::Mul)
+        }
+    }
+}
+
+/// `(softmax_K(scale * q . k[index]) * drop) . v[index]`: `q [b, n, h, e]`, `k [b, m, h, e]`,
+/// `v [b, m, h, ev]`, `index [b, n, K]` local to each sample (`-1` = none), optional weight
+/// multiplier `drop [b, n, K, h]` -> `[b, n, h, ev]`; a query without any key gives zeros.
 pub fn gather_attention<B: Backend>(
     q: FloatPrim<B>,
     k: FloatPrim<B>,
     v: FloatPrim<B>,
     index: IntPrim<B>,
     scale: f64,
+    drop: Option<FloatPrim<B>>,
 ) -> FloatPrim<B> {
     let (b, n, _, _, h, _, ev) = gather_attention_dims::<B>(&q, &k, &v, &index);
     let g = gather::<B>(&q, k, v, index, scale);
-    let out = B::float_sum_dim(B::float_binary(g.w, g.vg, BinaryOp::Mul), 2);
+    let w = dropped::<B>(g.w, drop);
+    let out = B::float_sum_dim(B::float_binary(w, g.vg, BinaryOp::Mul), 2);
     B::float_reshape(out, &[b, n, h, ev])
 }
 
 /// Gradients `(dq, dk, dv)` of [`gather_attention`] for the upstream gradient `g [b, n, h, ev]`:
-/// with weights `w`, `dw_j = g . v_j`, `ds = w (dw - sum_j w_j dw_j) * scale`,
-/// `dq = sum_j ds_j k_j`, and `ds_j q`, `w_j g` scatter-added into the rows `index_j` of dk, dv.
+/// with weights `w` and multiplier `d` (1 without `drop`), `dw_j = d_j g . v_j`,
+/// `ds = w (dw - sum_j w_j dw_j) * scale`, `dq = sum_j ds_j k_j`, and `ds_j q`, `w_j d_j g`
+/// scatter-added into the rows `index_j` of dk, dv.
 pub fn gather_attention_backward<B: Backend>(
     q: FloatPrim<B>,
     k: FloatPrim<B>,
     v: FloatPrim<B>,
     index: IntPrim<B>,
     scale: f64,
+    drop: Option<FloatPrim<B>>,
     g: FloatPrim<B>,
 ) -> (FloatPrim<B>, FloatPrim<B>, FloatPrim<B>) {
     let (b, n, kk, m, h, e, ev) = gather_attention_dims::<B>(&q, &k, &v, &index);
@@ -131,6 +155,8 @@ pub fn gather_attention_backward<B: Backend>(
     let gt = gather::<B>(&q, k, v, index, scale);
     let g5 = B::float_reshape(g, &[b, n, 1, h, ev]);
     let dw = B::float_sum_dim(B::float_binary(g5.clone(), gt.vg, BinaryOp::Mul), 4);
+    let dw = dropped::<B>(dw, drop.clone());
+    let wd = dropped::<B>(gt.w.clone(), drop);
     let ds = B::float_scalar(
         B::float_softmax_backward(gt.w.clone(), dw, 2),
         B::FloatElem::from_f64_lossy(scale),
@@ -143,7 +169,7 @@ pub fn gather_attention_backward<B: Backend>(
     let q5 = B::float_reshape(q, &[b, n, 1, h, e]);
     let dkg = B::float_reshape(B::float_binary(ds, q5, BinaryOp::Mul), &[b * n * kk, h * e]);
     let dvg = B::float_reshape(
-        B::float_binary(gt.w, g5, BinaryOp::Mul),
+        B::float_binary(wd, g5, BinaryOp::Mul),
         &[b * n * kk, h * ev],
     );
     let scatter = |src: FloatPrim<B>, width: usize| {

@@ -658,8 +658,9 @@ impl<B: Backend> Backend for Autodiff<B> {
         v: AdTensor<B>,
         index: B::IntPrim,
         scale: f64,
+        drop: Option<AdTensor<B>>,
     ) -> AdTensor<B> {
-        ops_local_attention::gather_attention(q, k, v, index, scale)
+        ops_local_attention::gather_attention(q, k, v, index, scale, drop)
     }
     fn float_attention(
         q: AdTensor<B>,

@@ -54,6 +54,29 @@ impl Dropout {
         self.mode.is_training() && self.p > 0.0
     }
 
+    /// The multiplier `forward` would apply to a tensor of shape `dims` (kept elements
+    /// `1 / (1 - p)`, dropped ones 0), drawn from the same RNG stream; `None` when inactive. For
+    /// fused kernels that apply dropout inside (gather attention).
+    pub fn keep_mask<B: Backend, const D: usize>(
+        &self,
+        dims: [usize; D],
+        device: &B::Device,
+    ) -> Option<Tensor<B, D>> {
+        if !self.is_active() {
+            return None;
+        }
+        if self.p >= 1.0 {
+            return Some(Tensor::zeros(dims, device));
+        }
+        let mut rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
+        let u: Tensor<B, D> = Tensor::random_uniform(dims, 0.0, 1.0, &mut *rng, device);
+        Some(
+            u.greater_equal_elem(self.p)
+                .float()
+                .mul_scalar(1.0 / (1.0 - self.p)),
+        )
+    }
+
     pub fn forward<B: Backend, const D: usize>(&self, x: &Tensor<B, D>) -> Tensor<B, D> {
         if !self.is_active() {
             return x.clone();

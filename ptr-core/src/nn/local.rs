@@ -135,8 +135,9 @@ pub fn knn_grid(pos: &[f64], valid: &[bool], b: usize, n: usize, c: usize, k: us
 /// Attention of each query `q [b, n, h, e]` over the keys/values `k [b, m, h, e]`,
 /// `v [b, m, h, ev]` at rows `index [b, n, K]` of its own sample (`-1` = no key): returns
 /// `[b, n, h, ev]`. Softmax over the K gathered keys of `scale * q.k`; a query with no key gives
-/// zeros. Without active dropout this is the backend's fused `float_gather_attention`; with
-/// dropout (training, p > 0) on the weights, the gathered composite below.
+/// zeros. One fused op (`float_gather_attention`, its own backward rule); with active dropout
+/// (training, p > 0) the dropout's scaled keep mask `[b, n, K, h]` multiplies the weights
+/// inside it, so training never materialises the gathered `[b, n, K, h, e]` keys and values.
 #[track_caller]
 pub fn gather_attention<B: Backend>(
     q: &Tensor<B, 4>,
@@ -148,7 +149,7 @@ pub fn gather_attention<B: Backend>(
 ) -> Tensor<B, 4> {
     let [b, n, h, e] = q.dims();
     let [bk, m, hk, ek] = k.dims();
-    let [bv, mv, hv, ev] = v.dims();
+    let [bv, mv, hv, _] = v.dims();
     let [bi, ni, kk] = index.dims();
     assert!(
         b == bk && b == bv && b == bi && n == ni && h == hk && h == hv && e == ek && m == mv,
@@ -158,38 +159,13 @@ pub fn gather_attention<B: Backend>(
         v.dims(),
         index.dims()
     );
-    if !dropout.is_active() {
-        // One fused op (a kernel on backends that override it; its own backward rule).
-        return Tensor::from_primitive(B::float_gather_attention(
-            q.primitive().clone(),
-            k.primitive().clone(),
-            v.primitive().clone(),
-            index.primitive().clone(),
-            scale,
-        ));
-    }
-    // Dropout on the weights needs them materialised: the composite path.
-    let device = q.device();
-    let missing = index.cmp_scalar(0, crate::ops::CmpOp::Lt);
-    let safe = IntTensor::where_cond(&missing, &IntTensor::zeros([b, n, kk], &device), index);
-    let offsets: IntTensor<B, 3> = IntTensor::arange(0..b as i64, &device)
-        .mul_scalar(m as i64)
-        .reshape([b, 1, 1]);
-    let rows: IntTensor<B, 1> = safe.add(&offsets).reshape([b * n * kk]);
-    let kg: Tensor<B, 5> = k
-        .reshape([b * m, h * e])
-        .index_select(0, &rows)
-        .reshape([b, n, kk, h, e]);
-    let vg: Tensor<B, 5> = v
-        .reshape([b * m, h * ev])
-        .index_select(0, &rows)
-        .reshape([b, n, kk, h, ev]);
-    let scores = q
-        .reshape([b, n, 1, h, e])
-        .mul(&kg)
-        .sum_dim(4)
-        .mul_scalar(scale);
-    let w = scores.masked_softmax(&missing.reshape([b, n, kk, 1, 1]), 2);
-    let w = dropout.forward(&w);
-    w.mul(&vg).sum_dim(2).reshape([b, n, h, ev])
+    let drop: Option<Tensor<B, 4>> = dropout.keep_mask([b, n, kk, h], &q.device());
+    Tensor::from_primitive(B::float_gather_attention(
+        q.primitive().clone(),
+        k.primitive().clone(),
+        v.primitive().clone(),
+        index.primitive().clone(),
+        scale,
+        drop.map(|d| d.into_primitive()),
+    ))
 }

@@ -1,7 +1,8 @@
 //! Conformance of `float_gather_attention` and its backward (MTR's local attention,
 //! `composite_local`): the backend's forward against an f64 host loop, and forward and backward
 //! against the primitive composite, on indices with `-1` entries, repeated rows (the backward
-//! must accumulate) and a query with no key at all (zeros, zero gradient). Tolerance: the
+//! must accumulate) and a query with no key at all (zeros, zero gradient), without and with a
+//! dropout multiplier on the weights (zeros and 1 / (1 - p) entries). Tolerance: the
 //! suite's `tolerance::<B::FloatElem>()` (a few ulps per op on values of order one).
 
 use super::{close, close_prim, host, rnd, rounded, ten};
@@ -11,7 +12,7 @@ use crate::element::FloatElement as _;
 use crate::tensor::{IntTensor, Tensor};
 use crate::testing::reference::Host;
 
-/// Host reference: `[b, n, h, ev]`.
+/// Host reference: `[b, n, h, ev]`; `drop [b, n, K, h]` multiplies the weights.
 #[allow(clippy::too_many_arguments)]
 fn reference(
     q: &Host,
@@ -20,6 +21,7 @@ fn reference(
     idx: &[i64],
     (b, n, kk, m, h, e, ev): (usize, usize, usize, usize, usize, usize, usize),
     scale: f64,
+    drop: Option<&Host>,
 ) -> Host {
     let mut out = vec![0.0; b * n * h * ev];
     for s in 0..b {
@@ -49,9 +51,10 @@ fn reference(
                     continue;
                 }
                 let z: f64 = sc.iter().flatten().map(|x| (x - mx).exp()).sum();
-                for (j, s_j) in row.iter().zip(&sc) {
+                for (jj, (j, s_j)) in row.iter().zip(&sc).enumerate() {
                     let Some(x) = s_j else { continue };
-                    let w = (x - mx).exp() / z;
+                    let d = drop.map_or(1.0, |d| d.data[((s * n + i) * kk + jj) * h + hh]);
+                    let w = (x - mx).exp() / z * d;
                     for c in 0..ev {
                         out[((s * n + i) * h + hh) * ev + c] +=
                             w * v.data[((s * m + *j as usize) * h + hh) * ev + c];
@@ -64,6 +67,16 @@ fn reference(
 }
 
 pub fn gather_attention_check<B: Backend>(dev: &B::Device) {
+    let (b, n, kk, h) = (2, 3, 3, 2);
+    // p = 0.5: every fourth weight dropped, the rest doubled.
+    let drop: Vec<f64> = (0..b * n * kk * h)
+        .map(|i| if i % 4 == 1 { 0.0 } else { 2.0 })
+        .collect();
+    check_with::<B>(dev, None);
+    check_with::<B>(dev, Some(&Host::new(drop, &[b, n, kk, h])));
+}
+
+fn check_with<B: Backend>(dev: &B::Device, drop: Option<&Host>) {
     let (b, n, kk, m, h, e, ev) = (2, 3, 3, 4, 2, 3, 2);
     let qh = rounded::<B>(&rnd(&[b, n, h, e], 301, -1.5, 1.5));
     let kh = rounded::<B>(&rnd(&[b, m, h, e], 302, -1.5, 1.5));
@@ -78,8 +91,10 @@ pub fn gather_attention_check<B: Backend>(dev: &B::Device) {
     let index = IntTensor::<B, 3>::from_vec(idx.clone(), [b, n, kk], dev);
     let scale = 0.7;
     let p = |t: &Tensor<B, 4>| t.primitive().clone();
-    let fused = B::float_gather_attention(p(&q), p(&k), p(&v), index.primitive().clone(), scale);
-    let want = reference(&qh, &kh, &vh, &idx, (b, n, kk, m, h, e, ev), scale);
+    let dp = || drop.map(|d| ten::<B, 4>(d, dev).into_primitive());
+    let fused =
+        B::float_gather_attention(p(&q), p(&k), p(&v), index.primitive().clone(), scale, dp());
+    let want = reference(&qh, &kh, &vh, &idx, (b, n, kk, m, h, e, ev), scale, drop);
     close::<B>(
         "gather_attention",
         &host(&Tensor::<B, 4>::from_primitive(fused.clone())),
@@ -91,6 +106,7 @@ pub fn gather_attention_check<B: Backend>(dev: &B::Device) {
         p(&v),
         index.primitive().clone(),
         scale,
+        dp(),
     );
     close_prim::<B>("gather_attention composite", &fused, &comp);
     // The query without keys gives exact zeros.
@@ -108,6 +124,7 @@ pub fn gather_attention_check<B: Backend>(dev: &B::Device) {
         p(&v),
         index.primitive().clone(),
         scale,
+        dp(),
         p(&g),
     );
     let (cq, ck, cv) = composite_local::gather_attention_backward::<B>(
@@ -116,6 +133,7 @@ pub fn gather_attention_check<B: Backend>(dev: &B::Device) {
         p(&v),
         index.primitive().clone(),
         scale,
+        dp(),
         p(&g),
     );
     close_prim::<B>("gather_attention_backward dq", &dq, &cq);
