@@ -9,7 +9,7 @@ use crate::element::CpuFloat;
 use crate::elementwise::{map, map_same, where3, zip, zip_same};
 use crate::strided::broadcast_strides;
 use crate::tensor::CpuTensor;
-use crate::{fused, index, layout, local_attention, matmul, reduce, sort};
+use crate::{fused, index, layout, local_attention, matmul, optim, reduce, sort};
 use ptr_core::backend::{AttnMask, Backend};
 use ptr_core::ops::{BinaryOp, BoolBinaryOp, CmpOp, IntBinaryOp, ScalarOp, UnaryOp};
 use ptr_core::shape::broadcast_shapes;
@@ -341,6 +341,18 @@ impl<E: CpuFloat> Backend for CpuBackend<E> {
         let m = layout::expand(mask, &x.shape);
         let mf = map(m.data(), |b| if b { E::one() } else { E::zero() });
         fused::masked_softmax(&x, &mf, dim)
+    }
+    fn float_sum_squares(x: CpuTensor<E>) -> CpuTensor<E> {
+        optim::sum_squares(&x)
+    }
+    fn float_adamw_update(
+        p: CpuTensor<E>,
+        g: CpuTensor<E>,
+        m: CpuTensor<E>,
+        v: CpuTensor<E>,
+        h: &ptr_core::optim::AdamWHyper,
+    ) -> (CpuTensor<E>, CpuTensor<E>, CpuTensor<E>) {
+        optim::adamw_update(p, &g, m, v, h)
     }
     fn float_gather_attention(
         q: CpuTensor<E>,

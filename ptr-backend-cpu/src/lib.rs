@@ -14,6 +14,7 @@ mod index;
 mod layout;
 mod local_attention;
 mod matmul;
+mod optim;
 mod reduce;
 mod sgemm;
 pub mod simd;

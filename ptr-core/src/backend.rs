@@ -149,6 +149,26 @@ pub trait Backend: Clone + Copy + Default + Debug + Send + Sync + 'static {
     }
     /// `x.cumsum(dim)`.
     fn float_cumsum(x: Self::FloatPrim, dim: usize) -> Self::FloatPrim;
+    /// Sum of the squared elements, shape `[1]` (gradient clipping's norm, one pass, no
+    /// `x * x` buffer on backends that override it).
+    fn float_sum_squares(x: Self::FloatPrim) -> Self::FloatPrim {
+        Self::float_sum(Self::float_binary(x.clone(), x, crate::ops::BinaryOp::Mul))
+    }
+
+    // ---------------------------------------------------------------- float: optimiser
+    /// One AdamW update of a flat parameter `p [n]` with gradient `g [n]` and moments
+    /// `m, v [n]` (`crate::optim::adamw` states the formula): returns the new `(p, m, v)`.
+    /// Default: the composite of elementwise primitives; the CPU backend fuses it into one pass
+    /// that updates the moments in place.
+    fn float_adamw_update(
+        p: Self::FloatPrim,
+        g: Self::FloatPrim,
+        m: Self::FloatPrim,
+        v: Self::FloatPrim,
+        h: &crate::optim::AdamWHyper,
+    ) -> (Self::FloatPrim, Self::FloatPrim, Self::FloatPrim) {
+        crate::optim::adamw::composite_update::<Self>(p, g, m, v, h)
+    }
 
     // ---------------------------------------------------------------- float: indexing
     /// `out[i][j][k] = x[i][idx[i][j][k]][k]` (dim 1 shown); `idx` has x's rank, its other dims are

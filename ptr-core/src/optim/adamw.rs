@@ -1,6 +1,7 @@
 //! AdamW with PyTorch semantics (`torch.optim.AdamW`, amsgrad off): decoupled weight decay
 //! `p -= lr * wd * p`, then Adam with bias correction,
-//! `p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)`. State is kept per parameter path
+//! `p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)`, one fused backend op per
+//! parameter (`Backend::float_adamw_update`). State is kept per parameter path
 //! and saves to / loads from safetensors (`exp_avg.<path>`, `exp_avg_sq.<path>`, steps and config
 //! in the metadata). A load rejects a misspelt or missing config key and a non-finite moment.
 
@@ -150,6 +151,56 @@ impl<B: AutodiffBackend> AdamW<B> {
     }
 }
 
+/// The scalars of one AdamW update of one parameter (its step count `t` >= 1 included).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamWHyper {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    pub weight_decay: f64,
+    pub step: u64,
+}
+
+impl AdamWHyper {
+    /// `(1 - lr wd, lr / (1 - b1^t), 1 / sqrt(1 - b2^t))`: the decay factor, the step size and
+    /// the second moment's bias correction.
+    pub fn factors(&self) -> (f64, f64, f64) {
+        let t = self.step as f64;
+        (
+            1.0 - self.lr * self.weight_decay,
+            self.lr / (1.0 - self.beta1.powf(t)),
+            1.0 / (1.0 - self.beta2.powf(t)).sqrt(),
+        )
+    }
+}
+
+/// The AdamW update of `Backend::float_adamw_update` in elementwise primitives (PyTorch's order:
+/// decay, moments, `p - step * m / (sqrt(v) * bc2 + eps)`).
+pub fn composite_update<B: Backend>(
+    p: B::FloatPrim,
+    g: B::FloatPrim,
+    m: B::FloatPrim,
+    v: B::FloatPrim,
+    h: &AdamWHyper,
+) -> (B::FloatPrim, B::FloatPrim, B::FloatPrim) {
+    let (p, g, m, v) = (
+        Tensor::<B, 1>::from_primitive(p),
+        Tensor::<B, 1>::from_primitive(g),
+        Tensor::<B, 1>::from_primitive(m),
+        Tensor::<B, 1>::from_primitive(v),
+    );
+    let (decay, step, bc2) = h.factors();
+    let p = p.mul_scalar(decay);
+    let m = m.mul_scalar(h.beta1).add(&g.mul_scalar(1.0 - h.beta1));
+    let v = v
+        .mul_scalar(h.beta2)
+        .add(&g.square().mul_scalar(1.0 - h.beta2));
+    let denom = v.sqrt().mul_scalar(bc2).add_scalar(h.eps);
+    let p = p.sub(&m.div(&denom).mul_scalar(step));
+    (p.into_primitive(), m.into_primitive(), v.into_primitive())
+}
+
 struct Step<'a, B: AutodiffBackend> {
     opt: &'a mut AdamW<B>,
     lr: f64,
@@ -184,24 +235,29 @@ impl<B: AutodiffBackend> ParamVisitorMut<B> for Step<'_, B> {
             st.exp_avg.dims()
         );
         st.step += 1;
-        let t = st.step as f64;
-        let x = x.mul_scalar(1.0 - lr * c.weight_decay);
-        st.exp_avg = st
-            .exp_avg
-            .mul_scalar(c.beta1)
-            .add(&g.mul_scalar(1.0 - c.beta1));
-        st.exp_avg_sq = st
-            .exp_avg_sq
-            .mul_scalar(c.beta2)
-            .add(&g.square().mul_scalar(1.0 - c.beta2));
-        let bc1 = 1.0 - c.beta1.powf(t);
-        let bc2 = 1.0 - c.beta2.powf(t);
-        let denom = st
-            .exp_avg_sq
-            .sqrt()
-            .div_scalar(bc2.sqrt())
-            .add_scalar(c.eps);
-        let x = x.sub(&st.exp_avg.div(&denom).mul_scalar(lr / bc1));
+        let h = AdamWHyper {
+            lr,
+            beta1: c.beta1,
+            beta2: c.beta2,
+            eps: c.eps,
+            weight_decay: c.weight_decay,
+            step: st.step,
+        };
+        // The moments are moved into the update (not cloned), so a backend can update them in
+        // place.
+        let empty = || Tensor::<B::Inner, 1>::zeros([0], &x.device());
+        let m = std::mem::replace(&mut st.exp_avg, empty()).into_primitive();
+        let v = std::mem::replace(&mut st.exp_avg_sq, empty()).into_primitive();
+        let (x, m, v) = <B::Inner as Backend>::float_adamw_update(
+            x.into_primitive(),
+            g.into_primitive(),
+            m,
+            v,
+            &h,
+        );
+        st.exp_avg = Tensor::from_primitive(m);
+        st.exp_avg_sq = Tensor::from_primitive(v);
+        let x = Tensor::<B::Inner, 1>::from_primitive(x);
         p.set(Tensor::from_inner(x.reshape(dims)).require_grad());
         self.updated += 1;
     }

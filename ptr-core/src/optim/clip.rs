@@ -17,8 +17,12 @@ pub fn clip_grad_norm<B: AutodiffBackend, M: AutodiffModule<B>>(
     let mut sq = 0.0f64;
     for id in ids {
         if let Some(g) = grads.get_by_id(id) {
-            let t = Tensor::<B::Inner, 1>::from_primitive(reshape_flat::<B>(g.clone()));
-            sq += t.square().sum().scalar_f64();
+            let t = Tensor::<B::Inner, 1>::from_primitive(
+                <B::Inner as crate::backend::Backend>::float_sum_squares(reshape_flat::<B>(
+                    g.clone(),
+                )),
+            );
+            sq += t.scalar_f64();
             present.push(id);
         }
     }

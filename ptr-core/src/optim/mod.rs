@@ -5,6 +5,6 @@ pub mod adamw;
 pub mod clip;
 pub mod schedule;
 
-pub use adamw::{AdamState, AdamW, AdamWConfig};
+pub use adamw::{AdamState, AdamW, AdamWConfig, AdamWHyper};
 pub use clip::clip_grad_norm;
 pub use schedule::{ConstantLr, LambdaLr, LrSchedule, StepDecay};

@@ -17,7 +17,9 @@ use crate::ops::{BinaryOp, CmpOp, IntBinaryOp, ScalarOp, UnaryOp};
 use crate::tensor::{attention, knn, layer_norm, BoolTensor, IntTensor, Mask, Tensor};
 
 mod local;
+mod optim;
 pub use local::gather_attention_check;
+pub use optim::optimiser_check;
 
 fn ten<B: Backend, const D: usize>(h: &Host, dev: &B::Device) -> Tensor<B, D> {
     let mut s = [0usize; D];
@@ -1047,7 +1049,7 @@ macro_rules! backend_conformance_tests {
                 creation_and_io, unary_ops, binary_ops_broadcast, scalar_ops_and_clamp,
                 compare_where_mask, matmul_batched, layout_ops, reductions, indexing, sort_and_topk,
                 casts_int_bool, activations, softmax_family, layer_norm_check, masked_max_and_knn,
-                gather_attention_check);
+                gather_attention_check, optimiser_check);
 
             #[test]
             fn attention_check() {
