@@ -43,9 +43,24 @@ fn drop_data<E: CpuFloat>(drop: Option<&CpuTensor<E>>, want: [usize; 4]) -> Opti
     })
 }
 
+/// `a . b` with 8 independent partial sums, so that the compiler can keep them in one SIMD
+/// register (a single running sum is a serial dependency chain it may not reorder). Head widths
+/// are 32 or 64 here: 9 % of the full MTR's training step was this loop before.
 #[inline]
 fn dot<E: CpuFloat>(a: &[E], b: &[E]) -> E {
-    a.iter().zip(b).fold(E::zero(), |s, (&x, &y)| s + x * y)
+    let n = a.len().min(b.len());
+    let split = n - n % 8;
+    let mut acc = [E::zero(); 8];
+    for (x, y) in a[..split].chunks_exact(8).zip(b[..split].chunks_exact(8)) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (&x, &y) in a[split..n].iter().zip(&b[split..n]) {
+        s += x * y;
+    }
+    s
 }
 
 /// Masked-softmax weights `w[j]` of one `(query, head hh)` over its `K` indexed keys (0 for

@@ -331,6 +331,32 @@ fn dropout_is_seeded_and_off_in_eval() {
     let zeros = a.iter().filter(|&&v| v == 0.0).count() as f64 / a.len() as f64;
     assert!((zeros - 0.3).abs() < 0.05, "drop rate {zeros}");
     assert!(a.iter().all(|&v| v == 0.0 || (v - 1.0 / 0.7).abs() < 1e-6));
+    // Consecutive calls draw new masks; the rate holds on a large tensor (p = 0.1, n = 200 k: a
+    // binomial std of 0.00067, the bound is 6 of them); the mask is keep_mask's.
+    let big = Tensor::<Cpu, 1>::ones([200_000], &dev());
+    let d = Dropout::new(0.1, &mut rng(21));
+    let m1 = d
+        .clone()
+        .keep_mask::<Cpu, 1>([200_000], &dev())
+        .unwrap()
+        .to_vec_f64();
+    let y1 = d.forward(&big).to_vec_f64();
+    let y2 = d.forward(&big).to_vec_f64();
+    assert_eq!(m1, y1, "forward multiplies by keep_mask's mask");
+    assert_ne!(y1, y2, "consecutive calls draw new masks");
+    let rate = y1.iter().filter(|&&v| v == 0.0).count() as f64 / y1.len() as f64;
+    assert!((rate - 0.1).abs() < 0.004, "drop rate {rate} for p = 0.1");
+    // The masks do not depend on the thread count (they are drawn in parallel).
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let d = Dropout::new(0.1, &mut rng(21));
+    let serial = one_thread.install(|| d.forward(&big).to_vec_f64());
+    assert_eq!(
+        serial, y1,
+        "the same seed gives the same mask on one thread"
+    );
     let mut layer = EncoderLayerConfig::new(8, 2, 16)
         .with_dropout(0.5)
         .init::<Cpu>(&dev(), &mut rng(13));

@@ -1,4 +1,5 @@
-//! Dropout with its own seeded RNG (reproducible given the model seed); the identity in eval mode.
+//! Dropout with its own seeded RNG (reproducible given the model seed, independent of the thread
+//! count); the identity in eval mode.
 
 use super::module::Mode;
 use crate::backend::Backend;
@@ -6,6 +7,17 @@ use crate::tensor::Tensor;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::sync::Mutex;
+
+/// splitmix64's increment (2^64 / golden ratio).
+const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// splitmix64's finaliser: a bijective mix of 64 bits.
+#[inline]
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
 
 /// Zeroes each element with probability `p` in training and scales the rest by `1 / (1 - p)`.
 #[derive(Debug)]
@@ -68,13 +80,36 @@ impl Dropout {
         if self.p >= 1.0 {
             return Some(Tensor::zeros(dims, device));
         }
-        let mut rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
-        let u: Tensor<B, D> = Tensor::random_uniform(dims, 0.0, 1.0, &mut *rng, device);
-        Some(
-            u.greater_equal_elem(self.p)
-                .float()
-                .mul_scalar(1.0 / (1.0 - self.p)),
-        )
+        Some(self.draw_mask(dims, device))
+    }
+
+    /// The scaled keep mask: one `u64` drawn from the layer's RNG per call seeds a counter-based
+    /// hash (splitmix64's finaliser of `seed + i * golden`), whose top 24 bits decide element
+    /// `i`. The result depends only on the seed and the shape, not on the thread count, and the
+    /// elements are drawn in parallel: drawing each element from the RNG in turn cost 420 ms of
+    /// the full MTR's training forward (36 M elements per step, ~12 ns each).
+    fn draw_mask<B: Backend, const D: usize>(
+        &self,
+        dims: [usize; D],
+        device: &B::Device,
+    ) -> Tensor<B, D> {
+        use rayon::prelude::*;
+        let n: usize = dims.iter().product();
+        let scale = (1.0 / (1.0 - self.p)) as f32;
+        // keep iff bits >= threshold: P(keep) = 1 - ceil(p 2^24) / 2^24.
+        let threshold = (self.p * (1u64 << 24) as f64).ceil() as u64;
+        let seed: u64 = self.rng.lock().unwrap_or_else(|e| e.into_inner()).random();
+        let mut keep = vec![0.0f32; n];
+        const CHUNK: usize = 1 << 14;
+        keep.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            for (j, x) in out.iter_mut().enumerate() {
+                let i = (c * CHUNK + j) as u64;
+                if mix64(seed.wrapping_add(i.wrapping_mul(GOLDEN))) >> 40 >= threshold {
+                    *x = scale;
+                }
+            }
+        });
+        Tensor::from_vec(keep, dims, device)
     }
 
     pub fn forward<B: Backend, const D: usize>(&self, x: &Tensor<B, D>) -> Tensor<B, D> {
@@ -84,9 +119,6 @@ impl Dropout {
         if self.p >= 1.0 {
             return x.zeros_like();
         }
-        let mut rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
-        let u: Tensor<B, D> = Tensor::random_uniform(x.dims(), 0.0, 1.0, &mut *rng, &x.device());
-        let keep = u.greater_equal_elem(self.p).float();
-        x.mul(&keep).mul_scalar(1.0 / (1.0 - self.p))
+        x.mul(&self.draw_mask(x.dims(), &x.device()))
     }
 }

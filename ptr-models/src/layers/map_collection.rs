@@ -95,12 +95,16 @@ pub fn collect_map_indices(
                     let i = bi * nm + m;
                     valid[i].then(|| {
                         let (cx, cy) = (centers[2 * i], centers[2 * i + 1]);
+                        // sqrt is monotone and correctly rounded, so the sqrt of the smallest
+                        // square is exactly the smallest distance: one sqrt per polyline, not
+                        // one per waypoint (71 M per full-MTR forward).
                         w.chunks_exact(2)
                             .map(|p| {
                                 let (dx, dy) = (cx - p[0], cy - p[1]);
-                                (dx * dx + dy * dy).sqrt()
+                                dx * dx + dy * dy
                             })
                             .fold(f32::INFINITY, f32::min)
+                            .sqrt()
                     })
                 })
                 .collect();
