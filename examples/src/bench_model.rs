@@ -24,8 +24,9 @@ use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrInput};
 use ptr_models::models::ptr::{self, LOSS_CURRICULUM_START};
 use ptr_models::scenario::fixtures::fixture;
 use ptr_models::scenario::read_scenarios;
-use ptr_models::scenario::synth::{generate, SynthConfig};
+use ptr_models::scenario::synth::{generate, generate_dataset, SynthConfig};
 use ptr_models::scenario::Scenario;
+use ptr_models::train::mtr_eval_stream::{evaluate_mtr_stream, StreamEvalConfig};
 use ptr_models::train::{TrainContext, TrainModel};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -45,6 +46,9 @@ const GRAD_CLIP: f64 = 1000.0;
 enum Measure {
     Forward,
     Train,
+    /// Streamed evaluation (`evaluate_mtr_stream`, metrics included) of `EVAL_SCENES` synthetic
+    /// scenes: scenes/s of inference.
+    Evaluate,
 }
 
 impl Measure {
@@ -52,9 +56,13 @@ impl Measure {
         match self {
             Measure::Forward => "forward",
             Measure::Train => "train",
+            Measure::Evaluate => "evaluate",
         }
     }
 }
+
+/// Synthetic scenes of the inference-throughput measurement.
+const EVAL_SCENES: usize = 32;
 
 /// Runs every (model, config, scene, measure) in a child process of `exe` and merges the keys
 /// the children print into `out`. `--only model` runs this; `PTR_BENCH_MODEL_CONFIGS=tiny,small`
@@ -73,8 +81,12 @@ pub fn bench_model(out: &mut Map<String, Value>) {
     };
     for model in MODELS {
         for config in &configs {
-            for scene in SCENES {
-                for measure in ["forward", "train"] {
+            let runs = SCENES
+                .iter()
+                .flat_map(|s| [(*s, "forward"), (*s, "train")])
+                .chain([("synth", "evaluate")]);
+            for (scene, measure) in runs {
+                {
                     let run = Command::new(&exe)
                         .args(["--model-child", model, config, scene, measure])
                         .output();
@@ -112,7 +124,8 @@ pub fn model_child<B: AutodiffBackend>(args: &[String]) -> Result<Map<String, Va
     let measure = match measure.as_str() {
         "forward" => Measure::Forward,
         "train" => Measure::Train,
-        m => return Err(format!("unknown measure {m:?} (forward|train)")),
+        "evaluate" => Measure::Evaluate,
+        m => return Err(format!("unknown measure {m:?} (forward|train|evaluate)")),
     };
     let cfg = match model.as_str() {
         "mtr" => MtrConfig::named(config),
@@ -122,23 +135,29 @@ pub fn model_child<B: AutodiffBackend>(args: &[String]) -> Result<Map<String, Va
     .ok_or_else(|| format!("unknown config {config:?}"))?;
     let prefix = format!("{model}_{config}_{scene}");
     let mut out = Map::new();
-    let scenario = match scene.as_str() {
-        "637f" => match real_scenario() {
-            Ok(s) => s,
-            Err(why) => {
-                out.insert(format!("{prefix}_skipped"), why.into());
-                return Ok(out);
-            }
-        },
-        "synth4" => synthetic_scenario(),
-        s => return Err(format!("unknown scene {s:?} (637f|synth4)")),
-    };
-    let batch = batch_for(&scenario, &cfg)?;
-    out.insert(format!("{prefix}_center_agents"), batch.num_center().into());
-    let k = cfg.decoder.num_intention_points;
-    let intention = IntentionTable::fan(k);
-    match measure {
-        Measure::Forward => {
+    if measure == Measure::Evaluate {
+        let (sps, agents) = evaluate_rate::<B::Inner>(&cfg)?;
+        out.insert(
+            format!("{prefix}_evaluate_scenes_per_s"),
+            round1(sps).into(),
+        );
+        out.insert(format!("{prefix}_evaluate_center_agents"), agents.into());
+    } else {
+        let scenario = match scene.as_str() {
+            "637f" => match real_scenario() {
+                Ok(s) => s,
+                Err(why) => {
+                    out.insert(format!("{prefix}_skipped"), why.into());
+                    return Ok(out);
+                }
+            },
+            "synth4" => synthetic_scenario(),
+            s => return Err(format!("unknown scene {s:?} (637f|synth4)")),
+        };
+        let batch = batch_for(&scenario, &cfg)?;
+        out.insert(format!("{prefix}_center_agents"), batch.num_center().into());
+        let intention = IntentionTable::fan(cfg.decoder.num_intention_points);
+        if measure == Measure::Forward {
             let m: Mtr<B::Inner> = cfg.init(intention, &Default::default(), 0);
             let m = m.eval();
             let input = MtrInput::from_batch(&batch, &Default::default());
@@ -147,8 +166,7 @@ pub fn model_child<B: AutodiffBackend>(args: &[String]) -> Result<Map<String, Va
                 std::hint::black_box(o.layers.last().map(|l| l.scores.to_vec_f64()));
             });
             out.insert(format!("{prefix}_forward_ms"), round1(ms).into());
-        }
-        Measure::Train => {
+        } else {
             let (total, fl, bw, opt) = train_step::<B>(&cfg, intention, &batch);
             out.insert(format!("{prefix}_train_step_ms"), round1(total).into());
             out.insert(format!("{prefix}_train_forward_loss_ms"), round1(fl).into());
@@ -199,6 +217,28 @@ fn train_step<B: AutodiffBackend>(
         v[v.len() / 2]
     };
     (med(0), med(1), med(2), med(3))
+}
+
+/// Scenes/s and center agents of a streamed evaluation of `EVAL_SCENES` synthetic scenes
+/// (fresh weights: the shapes set the time), featurisation and metrics included.
+fn evaluate_rate<B: Backend>(cfg: &MtrConfig) -> Result<(f64, usize), String> {
+    let k = cfg.decoder.num_intention_points;
+    let m: Mtr<B> = cfg.init(IntentionTable::fan(k), &Default::default(), 0);
+    let scenes = generate_dataset(&SynthConfig::default(), EVAL_SCENES, 11);
+    let sample = if cfg.components.is_empty() {
+        SampleConfig::default()
+    } else {
+        SampleConfig::ptr().with_command_visibility(0.0, false)
+    };
+    let ev = evaluate_mtr_stream(
+        &m,
+        scenes.into_iter().map(Ok),
+        &sample,
+        &StreamEvalConfig::default(),
+        |_| {},
+    )
+    .map_err(|e| e.to_string())?;
+    Ok((ev.scenes_per_s(), ev.center_agents))
 }
 
 /// The features `cfg` reads (commands and reachable lanes for PTR) of `scenario`, one batch.

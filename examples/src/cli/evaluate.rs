@@ -9,7 +9,8 @@
 //! ptr evaluate --scenarios 'shards/*.tfrecord*' --checkpoint runs/imported --official-typo
 //! ```
 //! `--checkpoint` evaluates an MTR checkpoint directory (trained, or from `ptr import-mtr`) on the
-//! CPU; `--official-typo` gives it the official pipeline's inputs (for official checkpoints). A
+//! CPU, streamed (`--window` scenes in memory, `--batch-agents` center agents per forward across
+//! scenes; scenes/s on stderr; with `--planning` the scenes are collected first); `--official-typo` gives it the official pipeline's inputs (for official checkpoints). A
 //! checkpoint with planning components (PTR) gets the inputs they read, with every command Unknown
 //! for prediction; `--planning` adds the open-loop planning metrics (the SDC with its command).
 //! With `--planning` the output is `{"motion": {...}, "planning": {...}}` (open-loop planning
@@ -28,6 +29,7 @@ use ptr_models::models::mtr::checkpoint_io::load_mtr_checkpoint;
 use ptr_models::scenario::DatasetReader;
 use ptr_models::train::evaluate_planning;
 use ptr_models::train::mtr::evaluate_mtr;
+use ptr_models::train::mtr_eval_stream::{evaluate_mtr_stream, StreamEvalConfig};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -62,13 +64,19 @@ pub struct Args {
     /// Write the JSON here instead of stdout.
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// With --checkpoint: scenes read and featurised together (the streamed evaluation holds
+    /// one window in memory).
+    #[arg(long, default_value_t = 32)]
+    pub window: usize,
+    /// With --checkpoint: center agents per forward, packed across scenes.
+    #[arg(long, default_value_t = 16)]
+    pub batch_agents: usize,
 }
 
 pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
     let reader = DatasetReader::open(&args.scenarios)?.skip_bad(args.skip_bad);
     let json = if let Some(ckpt) = &args.checkpoint {
         let model = load_mtr_checkpoint::<ptr_backend_cpu::CpuBackend<f32>>(ckpt, None)?;
-        let scenarios = reader.collect::<Result<Vec<_>, _>>()?;
         let base = SampleConfig {
             mtr: MtrFeatureConfig {
                 compat_official_typo: args.official_typo,
@@ -82,6 +90,38 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
             Some(_) => base.with_command_visibility(0.0, false),
             None => base.clone(),
         };
+        if !args.planning {
+            // Motion metrics only: streamed (one window of scenes in memory).
+            let cfg = StreamEvalConfig {
+                window: args.window,
+                batch_agents: args.batch_agents,
+            };
+            let mut reader = reader;
+            let ev = evaluate_mtr_stream(&model, reader.by_ref(), &sample, &cfg, |n| {
+                eprint!("\revaluated {n} scenarios");
+            })?;
+            eprintln!();
+            let bad = reader.report();
+            eprintln!(
+                "evaluated MTR `{}` ({}) on {} scenarios ({} skipped, {} bad records skipped) in \
+                 {:.1} s: {:.2} scenes/s, {:.2} center agents/s, {} forwards of up to {} agents",
+                model.config.name,
+                ckpt.display(),
+                ev.scored,
+                ev.skipped.len(),
+                bad.skipped,
+                ev.seconds,
+                ev.scenes_per_s(),
+                ev.center_agents as f64 / ev.seconds.max(1e-9),
+                ev.forwards,
+                args.batch_agents
+            );
+            for s in &ev.skipped {
+                eprintln!("skipped (could not be featurised) {s}");
+            }
+            return write_out(&args, &serde_json::to_string_pretty(&ev.report)?);
+        }
+        let scenarios = reader.collect::<Result<Vec<_>, _>>()?;
         let ev = evaluate_mtr(&model, &scenarios, &sample, 8)?;
         eprintln!(
             "evaluated MTR `{}` ({}) on {} of {} scenarios",
@@ -93,16 +133,12 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
         for s in &ev.skipped {
             eprintln!("skipped (could not be featurised) {s}");
         }
-        if args.planning {
-            let p = evaluate_planning(&model, &scenarios, &base, 8)?;
-            if !p.skipped.is_empty() {
-                eprintln!("planning: skipped {} view(s)", p.skipped.len());
-            }
-            let v = serde_json::json!({"motion": ev.report, "planning": p.report});
-            serde_json::to_string_pretty(&v)?
-        } else {
-            serde_json::to_string_pretty(&ev.report)?
+        let p = evaluate_planning(&model, &scenarios, &base, 8)?;
+        if !p.skipped.is_empty() {
+            eprintln!("planning: skipped {} view(s)", p.skipped.len());
         }
+        let v = serde_json::json!({"motion": ev.report, "planning": p.report});
+        serde_json::to_string_pretty(&v)?
     } else if let Some(name) = &args.baseline {
         let baseline = Baseline::parse(name).ok_or_else(|| format!("unknown baseline {name}"))?;
         let eval = evaluate_baseline(
@@ -153,8 +189,13 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
         eprintln!("evaluated {} scenarios", eval.evaluated());
         serde_json::to_string_pretty(&eval.finish(args.allow_missing)?)?
     };
+    write_out(&args, &json)
+}
+
+/// The JSON to `--output`, else stdout.
+fn write_out(args: &Args, json: &str) -> Result<(), Box<dyn Error>> {
     match &args.output {
-        Some(path) => std::fs::write(path, json + "\n")?,
+        Some(path) => std::fs::write(path, format!("{json}\n"))?,
         None => writeln!(std::io::stdout().lock(), "{json}")?,
     }
     Ok(())
@@ -181,6 +222,8 @@ mod tests {
             allow_missing: false,
             skip_bad: false,
             output: None,
+            window: 32,
+            batch_agents: 16,
         }
     }
 

@@ -85,6 +85,24 @@ impl SubmissionEvaluator {
         })
     }
 
+    /// Adds the predictions of more scenarios (a submission that arrives in parts, e.g. from a
+    /// model evaluated as it streams); the same checks as `new` (kind, duplicates).
+    pub fn add_predictions(&mut self, part: &MotionChallengeSubmission) -> Result<(), EvalError> {
+        if !part.scenario_predictions.is_empty() {
+            let kind = part.kind()?;
+            if self.kind.is_none() {
+                self.kind = kind;
+            }
+        }
+        for p in part.to_scenario_predictions()? {
+            let id = p.scenario_id.clone();
+            if self.seen.contains(&id) || self.predictions.insert(id.clone(), p).is_some() {
+                return Err(EvalError::DuplicatePredictions { scenario_id: id });
+            }
+        }
+        Ok(())
+    }
+
     /// Evaluates one scenario; returns whether the submission had predictions for it.
     pub fn add_scenario(&mut self, scenario: &Scenario) -> Result<bool, EvalError> {
         let id = &scenario.scenario_id;
@@ -93,11 +111,13 @@ impl SubmissionEvaluator {
                 scenario_id: id.clone(),
             });
         }
-        let Some(preds) = self.predictions.get(id) else {
+        // Taken out once scored (the id stays in `seen`), so memory does not grow with the
+        // number of scenarios evaluated.
+        let Some(preds) = self.predictions.remove(id) else {
             self.missing.push(id.clone());
             return Ok(false);
         };
-        let stats = compute_scenario_stats(&self.config, scenario, preds, self.kind)?;
+        let stats = compute_scenario_stats(&self.config, scenario, &preds, self.kind)?;
         self.stats.merge(&stats);
         self.evaluated += 1;
         Ok(true)

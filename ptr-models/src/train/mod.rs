@@ -30,6 +30,7 @@ pub mod log;
 pub mod mtr;
 pub mod mtr_diagnostics;
 pub mod mtr_eval;
+pub mod mtr_eval_stream;
 mod pixel_font;
 pub mod planning_eval;
 pub mod plot;

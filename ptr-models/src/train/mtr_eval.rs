@@ -38,6 +38,9 @@ pub enum MtrEvalError {
     /// The planning protocol (its errors name the scenario and step).
     #[error(transparent)]
     Planning(#[from] crate::metrics::planning::PlanningError),
+    /// Reading the scenarios (a streamed evaluation; the error names the file and record).
+    #[error(transparent)]
+    Read(#[from] crate::scenario::ScenarioError),
 }
 
 /// The pictures' form of one batch's predictions on `scenario` (viz): per center agent found among
