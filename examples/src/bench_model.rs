@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use ptr_core::prelude::*;
 use ptr_models::features::batch::{collate, MtrBatch};
+use ptr_models::features::intention_points::IntentionPoints;
 use ptr_models::features::sample::{build_sample, SampleConfig};
 use ptr_models::models::mtr::{IntentionTable, Mtr, MtrConfig, MtrInput};
 use ptr_models::models::ptr::{self, LOSS_CURRICULUM_START};
@@ -156,7 +157,7 @@ pub fn model_child<B: AutodiffBackend>(args: &[String]) -> Result<Map<String, Va
         };
         let batch = batch_for(&scenario, &cfg)?;
         out.insert(format!("{prefix}_center_agents"), batch.num_center().into());
-        let intention = IntentionTable::fan(cfg.decoder.num_intention_points);
+        let intention = intention_table(&cfg)?;
         if measure == Measure::Forward {
             let m: Mtr<B::Inner> = cfg.init(intention, &Default::default(), 0);
             let m = m.eval();
@@ -222,8 +223,7 @@ fn train_step<B: AutodiffBackend>(
 /// Scenes/s and center agents of a streamed evaluation of `EVAL_SCENES` synthetic scenes
 /// (fresh weights: the shapes set the time), featurisation and metrics included.
 fn evaluate_rate<B: Backend>(cfg: &MtrConfig) -> Result<(f64, usize), String> {
-    let k = cfg.decoder.num_intention_points;
-    let m: Mtr<B> = cfg.init(IntentionTable::fan(k), &Default::default(), 0);
+    let m: Mtr<B> = cfg.init(intention_table(cfg)?, &Default::default(), 0);
     let scenes = generate_dataset(&SynthConfig::default(), EVAL_SCENES, 11);
     let sample = if cfg.components.is_empty() {
         SampleConfig::default()
@@ -239,6 +239,23 @@ fn evaluate_rate<B: Backend>(cfg: &MtrConfig) -> Result<(f64, usize), String> {
     )
     .map_err(|e| e.to_string())?;
     Ok((ev.scenes_per_s(), ev.center_agents))
+}
+
+/// The shipped synthetic-world intention points (with the per-command sets PTR's commands read)
+/// at `cfg`'s count: the values do not change the time, the sets' presence does.
+/// Smaller configs take each set's first `k` points.
+fn intention_table(cfg: &MtrConfig) -> Result<IntentionTable, String> {
+    let k = cfg.decoder.num_intention_points;
+    let mut ip = IntentionPoints::synthetic_default();
+    for v in ip
+        .per_type
+        .values_mut()
+        .chain(ip.per_vehicle_command.values_mut())
+    {
+        v.truncate(k);
+    }
+    ip.k = k;
+    IntentionTable::from_points(&ip, k).map_err(|e| e.to_string())
 }
 
 /// The features `cfg` reads (commands and reachable lanes for PTR) of `scenario`, one batch.
