@@ -1,7 +1,7 @@
 //! Whole-model benchmark section (issue 19 item 3; DESIGN.md section 11): MTR and PTR at the
-//! `full`, `small` and `tiny` widths on two inputs, the shared real scenario 637f20cafde22ff8 (its 3
-//! tracks_to_predict as center agents, 768 map polylines) and a synthetic scene with 4 center
-//! agents. Per (model, config, input): eval forward ms (no autodiff), and one training step split as
+//! `full`, `small` and `tiny` widths on three inputs, the shared real scenario 637f20cafde22ff8 (its 3
+//! tracks_to_predict as center agents, 768 map polylines; `637f1`: its first one only, batch 1)
+//! and a synthetic scene with 4 center agents. Per (model, config, input): eval forward ms (no autodiff), and one training step split as
 //! forward + loss / backward / clip + AdamW (the trainer's order, grad clip 1000 as MTR), with the
 //! peak RSS of each measurement's process.
 //!
@@ -36,7 +36,8 @@ use serde_json::{Map, Value};
 /// The models, widths and inputs of the section, in the order they run.
 const MODELS: [&str; 2] = ["mtr", "ptr"];
 const CONFIGS: [&str; 3] = ["tiny", "small", "full"];
-const SCENES: [&str; 2] = ["637f", "synth4"];
+/// `637f1`: the real scenario with its first track to predict only (batch 1).
+const SCENES: [&str; 3] = ["637f", "637f1", "synth4"];
 /// Center agents of the synthetic input (the issue's "batch of 4 center agents").
 const SYNTH_CENTERS: usize = 4;
 /// The trainer's default gradient clip (MTR's official value).
@@ -152,8 +153,18 @@ pub fn model_child<B: AutodiffBackend>(args: &[String]) -> Result<Map<String, Va
                     return Ok(out);
                 }
             },
+            "637f1" => match real_scenario() {
+                Ok(mut s) => {
+                    s.tracks_to_predict.truncate(1);
+                    s
+                }
+                Err(why) => {
+                    out.insert(format!("{prefix}_skipped"), why.into());
+                    return Ok(out);
+                }
+            },
             "synth4" => synthetic_scenario(),
-            s => return Err(format!("unknown scene {s:?} (637f|synth4)")),
+            s => return Err(format!("unknown scene {s:?} (637f|637f1|synth4)")),
         };
         let batch = batch_for(&scenario, &cfg)?;
         out.insert(format!("{prefix}_center_agents"), batch.num_center().into());
