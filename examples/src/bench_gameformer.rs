@@ -25,7 +25,9 @@ use ptr_models::scenario::fixtures::require_fixture;
 /// The batch of the PyTorch figures.
 pub const BATCH: usize = 4;
 
-fn median_ms(mut f: impl FnMut()) -> f64 {
+/// The median of 3 timed runs of `f` after 1 warm-up, in ms (whole-model sections: a run
+/// takes seconds).
+pub fn median_ms(mut f: impl FnMut()) -> f64 {
     f();
     let mut t: Vec<f64> = (0..3)
         .map(|_| {

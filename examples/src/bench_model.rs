@@ -17,6 +17,7 @@
 use std::process::Command;
 use std::time::Instant;
 
+use crate::bench_gameformer::median_ms;
 use ptr_core::prelude::*;
 use ptr_models::features::batch::{collate, MtrBatch};
 use ptr_models::features::intention_points::IntentionPoints;
@@ -301,19 +302,6 @@ fn synthetic_scenario() -> Scenario {
         .map(|seed| generate(&cfg, seed))
         .find(|s| s.tracks_to_predict.len() == SYNTH_CENTERS)
         .expect("some seed has the maximum number of tracks to predict")
-}
-
-fn median_ms(mut f: impl FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..3)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[1]
 }
 
 fn round1(v: f64) -> f64 {

@@ -428,62 +428,44 @@ fn composites() -> Rules {
         );
         flat(t3(&x[0], [2, 3, 2]).masked_max(&v, 1))
     }));
-    // Gather attention: a -1 entry, a repeated row (accumulation into dk/dv), a keyless query.
-    all.extend(check::<C>(
-        "gather_attention",
-        &[
-            r(&[2, 3, 2, 3], 52),
-            r(&[2, 4, 2, 3], 53),
-            r(&[2, 4, 2, 2], 54),
-        ],
-        &DEV,
-        |x| {
-            let idx = IntTensor::<A, 3>::from_vec(
-                vec![0, 2, -1, 1, 1, 3, -1, -1, -1, 3, 0, 1, 2, -1, 0, 1, 2, 3],
-                [2, 3, 3],
-                &DEV,
-            );
-            let p = |t: Tensor<A, 4>| t.into_primitive();
-            flat(Tensor::<A, 4>::from_primitive(A::float_gather_attention(
-                p(t4(&x[0], [2, 3, 2, 3])),
-                p(t4(&x[1], [2, 4, 2, 3])),
-                p(t4(&x[2], [2, 4, 2, 2])),
-                idx.into_primitive(),
-                0.7,
-                None,
-            )))
-        },
-    ));
-    // The same with a dropout multiplier on the weights (dropped and doubled entries).
-    all.extend(check::<C>(
-        "gather_attention with dropout",
-        &[
-            r(&[2, 3, 2, 3], 55),
-            r(&[2, 4, 2, 3], 56),
-            r(&[2, 4, 2, 2], 57),
-        ],
-        &DEV,
-        |x| {
-            let idx = IntTensor::<A, 3>::from_vec(
-                vec![0, 2, -1, 1, 1, 3, -1, -1, -1, 3, 0, 1, 2, -1, 0, 1, 2, 3],
-                [2, 3, 3],
-                &DEV,
-            );
-            let drop: Vec<f64> = (0..36)
-                .map(|i| if i % 4 == 1 { 0.0 } else { 2.0 })
-                .collect();
-            let drop = Tensor::<A, 4>::from_vec(drop, [2, 3, 3, 2], &DEV);
-            let p = |t: Tensor<A, 4>| t.into_primitive();
-            flat(Tensor::<A, 4>::from_primitive(A::float_gather_attention(
-                p(t4(&x[0], [2, 3, 2, 3])),
-                p(t4(&x[1], [2, 4, 2, 3])),
-                p(t4(&x[2], [2, 4, 2, 2])),
-                idx.into_primitive(),
-                0.7,
-                Some(p(drop)),
-            )))
-        },
-    ));
+    // Gather attention: a -1 entry, a repeated row (accumulation into dk/dv), a keyless query;
+    // without and with a dropout multiplier on the weights (dropped and doubled entries).
+    for (name, dropout, seed) in [
+        ("gather_attention", false, 52),
+        ("gather_attention with dropout", true, 55),
+    ] {
+        all.extend(check::<C>(
+            name,
+            &[
+                r(&[2, 3, 2, 3], seed),
+                r(&[2, 4, 2, 3], seed + 1),
+                r(&[2, 4, 2, 2], seed + 2),
+            ],
+            &DEV,
+            |x| {
+                let idx = IntTensor::<A, 3>::from_vec(
+                    vec![0, 2, -1, 1, 1, 3, -1, -1, -1, 3, 0, 1, 2, -1, 0, 1, 2, 3],
+                    [2, 3, 3],
+                    &DEV,
+                );
+                let p = |t: Tensor<A, 4>| t.into_primitive();
+                let drop = dropout.then(|| {
+                    let d: Vec<f64> = (0..36)
+                        .map(|i| if i % 4 == 1 { 0.0 } else { 2.0 })
+                        .collect();
+                    p(Tensor::<A, 4>::from_vec(d, [2, 3, 3, 2], &DEV))
+                });
+                flat(Tensor::<A, 4>::from_primitive(A::float_gather_attention(
+                    p(t4(&x[0], [2, 3, 2, 3])),
+                    p(t4(&x[1], [2, 4, 2, 3])),
+                    p(t4(&x[2], [2, 4, 2, 2])),
+                    idx.into_primitive(),
+                    0.7,
+                    drop,
+                )))
+            },
+        ));
+    }
     all.extend(check::<C>(
         "knn distances",
         &[r(&[1, 2, 2], 50), r(&[1, 4, 2], 51)],
