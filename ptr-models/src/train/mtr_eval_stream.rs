@@ -110,10 +110,13 @@ pub fn evaluate_mtr_stream<B: Backend, H: MtrHooks<B>>(
             })
             .collect();
         index += window.len() as u64;
-        let mut samples = Vec::new();
-        for b in built {
+        let (mut samples, mut scored) = (Vec::new(), Vec::new());
+        for (scene, b) in window.iter().zip(built) {
             match b {
-                Ok(s) => samples.push(s),
+                Ok(s) => {
+                    samples.push(s);
+                    scored.push(scene);
+                }
                 Err(s) => skipped.push(s),
             }
         }
@@ -132,12 +135,7 @@ pub fn evaluate_mtr_stream<B: Backend, H: MtrHooks<B>>(
             agents += batch.num_center();
             forwards += 1;
         }
-        let left_out: std::collections::BTreeSet<&str> =
-            skipped.iter().map(|s| s.scenario_id.as_str()).collect();
-        for s in window
-            .iter()
-            .filter(|s| !left_out.contains(s.scenario_id.as_str()))
-        {
+        for s in scored {
             ev.add_scenario(s)?;
         }
         progress(ev.evaluated());
