@@ -72,7 +72,11 @@ struct Args {
     rows: Option<String>,
 }
 
-fn main() -> Result<(), Box<dyn Error>> {
+fn main() -> std::process::ExitCode {
+    ptr_examples::cli::exit_status("ablate", run())
+}
+
+fn run() -> Result<(), Box<dyn Error>> {
     let a = Args::parse();
     let table = AblationTable::from_name(&a.table)
         .ok_or_else(|| format!("--table {}: expected iv or v", a.table))?;

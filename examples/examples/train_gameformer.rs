@@ -62,7 +62,11 @@ struct Args {
     models: Vec<String>,
 }
 
-fn main() -> Result<(), Box<dyn Error>> {
+fn main() -> std::process::ExitCode {
+    ptr_examples::cli::exit_status("train_gameformer", run())
+}
+
+fn run() -> Result<(), Box<dyn Error>> {
     let args = Args::parse();
     let a = &args.train;
     std::fs::create_dir_all(&a.out)?;

@@ -35,7 +35,11 @@ struct Args {
     train: TrainArgs,
 }
 
-fn main() -> Result<(), Box<dyn Error>> {
+fn main() -> std::process::ExitCode {
+    ptr_examples::cli::exit_status("train_ptr", run())
+}
+
+fn run() -> Result<(), Box<dyn Error>> {
     let a = Args::parse().train;
     std::fs::create_dir_all(&a.out)?;
     let (recipe, seed) = (a.recipe()?, a.seed);

@@ -1,6 +1,7 @@
 //! ptr-models: everything about motion — scenarios, features, layers, models, losses, metrics, training.
 
 pub mod features;
+pub mod fuzzing;
 pub mod layers;
 pub mod loss;
 pub mod metrics;

@@ -46,10 +46,7 @@ struct Cli {
     command: Command,
 }
 
-fn main() {
+fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    if let Err(e) = dispatch(cli.command) {
-        eprintln!("ptr: {e}");
-        std::process::exit(1);
-    }
+    cli::exit_status("ptr", dispatch(cli.command))
 }

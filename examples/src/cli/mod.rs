@@ -15,3 +15,27 @@ pub mod synth_stats;
 pub mod train_args;
 pub mod train_run;
 pub mod visualize;
+
+/// The exit of a tool's `main`: on an error, one line `<tool>: <error>` on stderr (the error's
+/// message, not its debug form) and exit status 1.
+pub fn exit_status(
+    tool: &str,
+    result: Result<(), Box<dyn std::error::Error>>,
+) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{tool}: {}", one_line(&e.to_string()));
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// A message on one line (an error's text may hold line breaks, e.g. a nested report).
+fn one_line(msg: &str) -> String {
+    msg.split('\n')
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
+}

@@ -88,6 +88,13 @@ pub struct TrainArgs {
     /// headline metrics go to the JSONL log and stderr.
     #[arg(long)]
     pub eval_every: Option<u64>,
+    /// Log the training scalars every this many steps (recipe: 10).
+    #[arg(long)]
+    pub log_every: Option<u64>,
+    /// Also checkpoint every this many steps (0: at epoch ends and at the stop only; recipes
+    /// quick and cpu: 0, mtr and ptr: 500). Resume with `--resume <out>`.
+    #[arg(long)]
+    pub checkpoint_every: Option<u64>,
     /// Write a picture of one held-out prediction here (default: <out>/prediction.png).
     #[arg(long)]
     pub png: Option<PathBuf>,
@@ -141,6 +148,8 @@ impl TrainArgs {
         set(&mut r.polylines, self.polylines);
         set(&mut r.warmup_steps, self.warmup);
         set(&mut r.eval_every, self.eval_every);
+        set(&mut r.log_every, self.log_every);
+        set(&mut r.checkpoint_every, self.checkpoint_every);
         r.max_steps = self.max_steps.or(r.max_steps);
         r.max_seconds = self.max_seconds.or(r.max_seconds);
         r.output_lr_factor = self.out_lr.or(r.output_lr_factor);

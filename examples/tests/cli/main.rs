@@ -3,7 +3,9 @@
 //! binary for all of them (each binary links the whole model stack once).
 
 mod ablate;
+mod bad_input;
 mod cluster;
+mod crash_safety;
 mod gameformer_features;
 mod gameformer_forward;
 mod info;

@@ -104,13 +104,23 @@ impl<B: AutodiffBackend> AdamW<B> {
         );
         file.metadata
             .insert("steps".into(), serde_json::to_string(&steps).map_err(json)?);
+        // Like the weights: a non-finite moment is refused rather than written.
+        check_finite(&file.tensors, path.as_ref())?;
         write_safetensors(path, &file)
     }
 
     /// Loads a state saved by [`AdamW::save`] (config included).
     pub fn load(path: impl AsRef<Path>, device: &B::Device) -> Result<Self, RecordError> {
         let path = path.as_ref();
-        let file = read_safetensors(path)?;
+        Self::from_file(&read_safetensors(path)?, path, device)
+    }
+
+    /// The state held by a parsed state file (`path` names it in errors).
+    pub fn from_file(
+        file: &TensorFile,
+        path: &Path,
+        device: &B::Device,
+    ) -> Result<Self, RecordError> {
         let bad = |key: &str, msg: &str| RecordError::Optim {
             path: path.to_path_buf(),
             key: key.to_string(),

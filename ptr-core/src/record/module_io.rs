@@ -55,7 +55,10 @@ pub fn module_to_tensors<B: Backend, M: Module<B>>(module: &M) -> BTreeMap<Strin
     c.0
 }
 
-/// Saves `module` to a safetensors file (atomically), with `metadata` added to the header.
+/// Saves `module` to a safetensors file (atomically), with `metadata` added to the header. A NaN
+/// or infinite value is an error naming the tensor (`RecordError::NonFinite`) and nothing is
+/// written: loading refuses such files, so writing one would only replace a good file with a
+/// dead one.
 pub fn save_module<B: Backend, M: Module<B>>(
     module: &M,
     path: impl AsRef<Path>,
@@ -67,6 +70,7 @@ pub fn save_module<B: Backend, M: Module<B>>(
         tensors: module_to_tensors(module),
         metadata: meta,
     };
+    check_finite(&file.tensors, path.as_ref())?;
     write_safetensors(path, &file)
 }
 

@@ -115,6 +115,13 @@ pub enum IntentionPointsError {
         got: usize,
         k: usize,
     },
+    #[error("{path}: set {set}, point {index}: {value:?} is not finite (out of f32's range?)")]
+    NonFinite {
+        path: String,
+        set: String,
+        index: usize,
+        value: [f32; 2],
+    },
 }
 
 /// Intention point sets (`[x, y]` in the agent frame, x forward). Read strictly (`from_json`):
@@ -151,7 +158,8 @@ impl IntentionPoints {
             path: p.clone(),
             source,
         })?;
-        std::fs::write(path, s).map_err(|source| IntentionPointsError::Io { path: p, source })
+        // Atomic: a run killed while writing its intention points must not resume from half a file.
+        Ok(ptr_core::record::write_atomic(path, s.as_bytes())?)
     }
 
     pub fn load(path: &Path) -> Result<Self, IntentionPointsError> {
@@ -173,6 +181,18 @@ impl IntentionPoints {
                     set: name.clone(),
                     got: v.len(),
                     k: ip.k,
+                });
+            }
+            // JSON has no NaN, but a number past f32's range reads as infinity.
+            if let Some(index) = v
+                .iter()
+                .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+            {
+                return Err(IntentionPointsError::NonFinite {
+                    path: origin.into(),
+                    set: name.clone(),
+                    index,
+                    value: v[index],
                 });
             }
         }

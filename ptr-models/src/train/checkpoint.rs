@@ -87,35 +87,44 @@ pub fn save_checkpoint<B: AutodiffBackend, M: Module<B>>(
     let name = format!("ckpt-{:09}", state.step);
     let final_dir = dir.join(&name);
     let tmp = dir.join(format!(".{name}.tmp"));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    // Half-written checkpoints of a killed process (never taken for checkpoints: they are not
+    // `ckpt-*`) are cleared here.
+    for stale in entries(dir)?.into_iter().filter(|p| is_partial(p)) {
+        std::fs::remove_dir_all(&stale).map_err(io(&stale))?;
+    }
+    for stale in entries(dir)?.into_iter().filter(|p| is_partial_latest(p)) {
+        std::fs::remove_file(&stale).map_err(io(&stale))?;
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    let pause = fault_pause();
     let mut meta = BTreeMap::new();
     meta.insert("step".to_string(), state.step.to_string());
+    // Refuses non-finite weights or moments (the load would refuse them anyway).
     save_module(model, tmp.join("model.safetensors"), meta)?;
+    pause();
     optim.save(tmp.join("optim.safetensors"))?;
+    pause();
     let st = serde_json::to_string_pretty(state).map_err(|source| CheckpointError::Json {
         path: tmp.clone(),
         source,
     })?;
     write_atomic(&tmp.join("trainer.json"), st.as_bytes())?;
+    pause();
     write_atomic(&tmp.join("config.json"), config_json.as_bytes())?;
+    pause();
+    // The directory entries of the files must be durable before the rename publishes them.
+    sync_dir(&tmp)?;
     if final_dir.exists() {
         std::fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
     }
     std::fs::rename(&tmp, &final_dir).map_err(io(&final_dir))?;
+    sync_dir(dir)?;
+    pause();
     write_atomic(&dir.join("LATEST"), name.as_bytes())?;
     // Keep the two newest.
-    let mut all: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(io(dir))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.is_dir()
-                && p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| n.starts_with("ckpt-"))
-        })
+    let mut all: Vec<PathBuf> = entries(dir)?
+        .into_iter()
+        .filter(|p| is_checkpoint(p))
         .collect();
     all.sort();
     if all.len() > 2 {
@@ -126,27 +135,91 @@ pub fn save_checkpoint<B: AutodiffBackend, M: Module<B>>(
     Ok(final_dir)
 }
 
-/// The newest checkpoint under `dir` (by `LATEST`, else the highest `ckpt-*`), or `dir` itself
-/// when it is a checkpoint directory.
+/// The newest checkpoint under `dir` (by `LATEST`, else the highest complete `ckpt-*`), or `dir`
+/// itself when it is a checkpoint directory; a run's `--out` directory stands for its
+/// `checkpoints/`. A half-written checkpoint (`.ckpt-*.tmp`) is never returned.
 pub fn latest_checkpoint(dir: &Path) -> Result<PathBuf, CheckpointError> {
     if dir.join("trainer.json").is_file() {
         return Ok(dir.to_path_buf());
     }
+    let sub = dir.join("checkpoints");
+    if !dir.join("LATEST").is_file() && sub.is_dir() {
+        return latest_checkpoint(&sub);
+    }
     if let Ok(name) = std::fs::read_to_string(dir.join("LATEST")) {
         let p = dir.join(name.trim());
-        if p.join("trainer.json").is_file() {
+        if is_checkpoint(&p) && is_complete(&p) {
             return Ok(p);
         }
     }
-    let mut all: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(io(dir))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("trainer.json").is_file())
+    let mut all: Vec<PathBuf> = entries(dir)?
+        .into_iter()
+        .filter(|p| is_checkpoint(p) && is_complete(p))
         .collect();
     all.sort();
     all.pop().ok_or_else(|| CheckpointError::Missing {
         path: dir.to_path_buf(),
     })
+}
+
+/// The files every checkpoint has (a renamed `ckpt-*` has all of them: they are written first).
+const CHECKPOINT_FILES: [&str; 4] = [
+    "model.safetensors",
+    "optim.safetensors",
+    "trainer.json",
+    "config.json",
+];
+
+fn entries(dir: &Path) -> Result<Vec<PathBuf>, CheckpointError> {
+    Ok(std::fs::read_dir(dir)
+        .map_err(io(dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect())
+}
+
+fn file_name(p: &Path) -> &str {
+    p.file_name().and_then(|n| n.to_str()).unwrap_or("")
+}
+
+fn is_checkpoint(p: &Path) -> bool {
+    p.is_dir() && file_name(p).starts_with("ckpt-")
+}
+
+fn is_partial(p: &Path) -> bool {
+    let n = file_name(p);
+    p.is_dir() && n.starts_with(".ckpt-") && n.ends_with(".tmp")
+}
+
+/// `write_atomic`'s temporary file of a `LATEST` that a kill interrupted.
+fn is_partial_latest(p: &Path) -> bool {
+    p.is_file() && file_name(p).starts_with("LATEST.tmp.")
+}
+
+fn is_complete(p: &Path) -> bool {
+    CHECKPOINT_FILES.iter().all(|f| p.join(f).is_file())
+}
+
+/// Flushes a directory's entries (file creations, renames) to disk; a no-op where directories
+/// cannot be opened for it.
+fn sync_dir(dir: &Path) -> Result<(), CheckpointError> {
+    match std::fs::File::open(dir) {
+        Ok(f) => f.sync_all().or(Ok(())),
+        Err(_) => Ok(()),
+    }
+}
+
+/// Fault injection for the kill tests (`PTR_FAULT_CHECKPOINT_PAUSE_MS`): a pause after each file
+/// of a checkpoint, so that a SIGKILL sent at a random moment often lands inside a write.
+fn fault_pause() -> impl Fn() {
+    let ms = std::env::var("PTR_FAULT_CHECKPOINT_PAUSE_MS")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .unwrap_or(0);
+    move || {
+        if ms > 0 {
+            std::thread::sleep(std::time::Duration::from_millis(ms));
+        }
+    }
 }
 
 /// Loads a checkpoint into `model` (strictly: every key must match) and returns the optimiser and

@@ -41,6 +41,32 @@ pub fn load_glob(glob: &str) -> Result<Vec<Scenario>, DataError> {
         .map_err(read)
 }
 
+/// Every good scenario of the shards matching `glob`, in file order: a corrupt record (or the rest
+/// of a shard after a corrupt length) is skipped and counted, and a note says how many and why
+/// (the first errors), so that one bad shard of many does not end a run.
+pub fn load_glob_skipping(glob: &str, notes: &mut Vec<String>) -> Result<Vec<Scenario>, DataError> {
+    let read = |source| DataError::Read {
+        glob: glob.into(),
+        source,
+    };
+    let mut reader = DatasetReader::open(glob).map_err(read)?.skip_bad(true);
+    let scenes = reader
+        .by_ref()
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(read)?;
+    let report = reader.report();
+    if report.skipped > 0 {
+        let first: Vec<&str> = report.errors.iter().take(3).map(String::as_str).collect();
+        notes.push(format!(
+            "{glob}: {} bad records skipped ({} scenes read); first: {}",
+            report.skipped,
+            scenes.len(),
+            first.join("; ")
+        ));
+    }
+    Ok(scenes)
+}
+
 /// `n` synthetic scenes (world seed `seed`) in `dir`: the shards already there when they hold
 /// exactly `n` scenes, else written anew. The second value says what happened (for the log).
 pub fn synthetic(dir: &Path, n: usize, seed: u64) -> Result<(Vec<Scenario>, String), DataError> {
@@ -142,15 +168,16 @@ pub fn run_data(
 ) -> Result<RunData, DataError> {
     let mut run = match data {
         Some(g) => {
-            let mut train = load_glob(g)?;
+            let mut notes = Vec::new();
+            let mut train = load_glob_skipping(g, &mut notes)?;
             let val = match val {
-                Some(v) => load_glob(v)?,
+                Some(v) => load_glob_skipping(v, &mut notes)?,
                 None => split_held_out(&mut train),
             };
             RunData {
                 train,
                 val,
-                notes: Vec::new(),
+                notes,
                 stream: None,
             }
         }

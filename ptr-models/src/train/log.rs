@@ -1,5 +1,7 @@
 //! A JSON-lines log: one object per line (`{"kind": "train", "step": 12, "loss": ...}`), appended
-//! and flushed line by line so a crash loses at most the line being written.
+//! and flushed line by line so a crash loses at most the line being written. A resumed run first
+//! cuts the log back to its checkpoint ([`JsonlLog::retain`]): the lines of steps the killed
+//! session took after it (which the resumed run takes again) and a torn last line go.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
@@ -22,6 +24,33 @@ impl JsonlLog {
             path: path.to_path_buf(),
             file,
         })
+    }
+
+    /// Rewrites the log at `path` (atomically) with only the records `keep` accepts; lines that
+    /// are not JSON objects (a line torn by a kill) are dropped. Returns the records dropped.
+    pub fn retain(
+        path: &Path,
+        keep: impl Fn(&serde_json::Map<String, serde_json::Value>) -> bool,
+    ) -> std::io::Result<usize> {
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+            Err(e) => return Err(e),
+        };
+        let (mut out, mut dropped) = (String::new(), 0);
+        for line in text.lines().filter(|l| !l.trim().is_empty()) {
+            match serde_json::from_str::<serde_json::Value>(line) {
+                Ok(serde_json::Value::Object(m)) if keep(&m) => {
+                    out.push_str(line);
+                    out.push('\n');
+                }
+                _ => dropped += 1,
+            }
+        }
+        if dropped > 0 {
+            ptr_core::record::write_atomic(path, out.as_bytes()).map_err(std::io::Error::other)?;
+        }
+        Ok(dropped)
     }
 
     pub fn path(&self) -> &Path {

@@ -92,6 +92,9 @@ pub struct Recipe {
     pub train_scenes: usize,
     pub val_scenes: usize,
     pub log_every: u64,
+    /// Also checkpoint every this many steps (0: only at each epoch's end and when the run stops);
+    /// a week-long run over a whole split wants this, an epoch being days.
+    pub checkpoint_every: u64,
 }
 
 impl Default for Recipe {
@@ -132,6 +135,7 @@ impl Recipe {
             train_scenes: 600,
             val_scenes: 100,
             log_every: 10,
+            checkpoint_every: 0,
         }
     }
 
@@ -168,6 +172,8 @@ impl Recipe {
             max_seconds: None,
             eval_every: 1,
             polylines: 768,
+            // An epoch of WOMD is hours on a CPU: checkpoint every few minutes of it too.
+            checkpoint_every: 500,
             ..Self::cpu()
         }
     }
@@ -261,6 +267,7 @@ impl Recipe {
             warmup_steps: self.warmup_steps,
             seed,
             log_every: self.log_every,
+            checkpoint_every: self.checkpoint_every,
             eval_every: self.eval_every,
             max_steps: self.max_steps,
             max_seconds: self.max_seconds,

@@ -369,6 +369,21 @@ pub struct Trainer<B: AutodiffBackend, M: TrainModel<B>> {
     log: Option<JsonlLog>,
 }
 
+/// Whether a log record was written by the run up to the checkpoint `state`: every record of an
+/// earlier step, the training record of its own step, and the evaluation of its own step when
+/// the checkpoint counts that evaluation as done.
+fn logged_before(r: &serde_json::Map<String, serde_json::Value>, state: &TrainerState) -> bool {
+    let int = |k: &str| r.get(k).and_then(|v| v.as_u64());
+    match (int("step"), r.get("kind").and_then(|v| v.as_str())) {
+        (Some(s), _) if s < state.step => true,
+        (Some(s), Some("train")) => s == state.step,
+        (Some(s), Some("eval")) => {
+            s == state.step && int("epoch").is_some_and(|e| state.evaluated_epochs.contains(&e))
+        }
+        _ => false,
+    }
+}
+
 impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
     pub fn new(model: M, config: TrainerConfig) -> Result<Self, TrainError> {
         let optim = AdamW::new(AdamWConfig {
@@ -389,6 +404,11 @@ impl<B: AutodiffBackend, M: TrainModel<B>> Trainer<B, M> {
     ) -> Result<Self, TrainError> {
         let ckpt = latest_checkpoint(dir)?;
         let (optim, state) = load_checkpoint(&ckpt, &mut model, device)?;
+        if let Some(d) = &config.out_dir {
+            let p = d.join("train.jsonl");
+            JsonlLog::retain(&p, |r| logged_before(r, &state))
+                .map_err(|source| TrainError::Log { path: p, source })?;
+        }
         Self::assemble(model.require_grad(), optim, state, config)
     }
 

@@ -10,7 +10,7 @@
 
 use std::path::Path;
 
-use ptr_core::record::{load_config, RecordError};
+use ptr_core::record::{parse_config, RecordError};
 use serde::{Deserialize, Serialize};
 
 use crate::layers::DecoderLayerConfig;
@@ -200,9 +200,24 @@ impl MtrConfig {
         c
     }
 
-    /// A config read from a JSON file (strict, see the module doc).
+    /// A config read from a JSON file (strict, see the module doc, and checked: `check`).
     pub fn load(path: &Path) -> Result<Self, RecordError> {
-        load_config(path)
+        let text = std::fs::read_to_string(path).map_err(|source| RecordError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// A config from JSON text (strict, and checked: `check`); `source` names the text in errors.
+    pub fn parse(text: &str, source: &Path) -> Result<Self, RecordError> {
+        let c: MtrConfig = parse_config(text, source)?;
+        c.check().map_err(|e| RecordError::Config {
+            path: source.to_path_buf(),
+            key: e.key,
+            msg: format!("{}: {}", e.value, e.why),
+        })?;
+        Ok(c)
     }
 
     /// The named setting `s` (`named`), or else the JSON file at path `s` (`load`).

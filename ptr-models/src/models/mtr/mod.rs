@@ -15,6 +15,7 @@
 
 pub mod checkpoint_io;
 pub mod config;
+pub mod config_check;
 pub mod decoder;
 pub mod encoder;
 pub mod hooks;
@@ -57,6 +58,8 @@ pub enum MtrError {
     IntentionPoints { set: String, got: usize, k: usize },
     #[error(transparent)]
     Component(#[from] ComponentError),
+    #[error("MTR config: {0}")]
+    Config(#[from] config_check::ConfigCheckError),
 }
 
 impl IntentionTable {
@@ -241,6 +244,7 @@ impl MtrConfig {
         device: &B::Device,
         seed: u64,
     ) -> Result<Mtr<B>, MtrError> {
+        self.check()?;
         let mut rng = StdRng::seed_from_u64(component_seed(seed));
         let widths = self.component_widths(&intention);
         let components = self.components.init(&widths, device, &mut rng)?;

@@ -1,0 +1,4 @@
+//! `ptr_models::fuzzing::intention_points` on every input (see that module for what must hold).
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ptr_models::fuzzing::intention_points(data));
