@@ -5,13 +5,14 @@
 #
 #   fuzz/run.sh SECONDS [TARGET...]        JOBS=2 runs two targets at a time (default 1)
 #
-# Needs the nightly toolchain and cargo-fuzz (`cargo install cargo-fuzz`). Targets are built with
-# AddressSanitizer (which -malloc_limit_mb needs) and overflow checks. Each corpus starts from
+# Needs the nightly toolchain and cargo-fuzz (`cargo install cargo-fuzz`). Targets are built without
+# a sanitizer (safe Rust; 2-20x the executions) and with overflow checks; one allocation over
+# 512 MiB aborts (fuzz/src/lib.rs), `SANITIZER=address` builds with ASan instead. Each corpus starts from
 # fuzz/seeds/<target>/ (made by the ignored test `ptr_models::fuzzing::tests::write_fuzz_seeds`) and
 # grows in fuzz/corpus/<target>/; a crashing input lands in fuzz/artifacts/<target>/ and becomes a
 # regression input under tests/data/fuzz_regressions/<target>/ once fixed.
 #
-# Limits on every input: 10 s (a hang), 512 MB in one allocation (a length field taken on trust),
+# Limits on every input: 10 s (a hang), 512 MiB in one allocation (a length field taken on trust),
 # 2 GB resident.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -20,8 +21,9 @@ shift
 all=(tfrecord scenario roundtrip submission record intention_points config_json)
 targets=("${@:-${all[@]}}")
 jobs=${JOBS:-1}
+export SANITIZER=${SANITIZER:-none}
 mkdir -p logs corpus artifacts
-cargo +nightly fuzz build -O -a "${targets[@]}" >logs/build.log 2>&1 || {
+cargo +nightly fuzz build -O -a -s "$SANITIZER" >logs/build.log 2>&1 || {
   tail -30 logs/build.log
   exit 1
 }
@@ -30,8 +32,11 @@ run_one() {
   local t=$1
   mkdir -p "corpus/$t" "artifacts/$t"
   cp -n "seeds/$t/"* "corpus/$t/" 2>/dev/null || true
+  # Framing is about headers and checksums: small records (the seeds' small-record shards) give
+  # many more executions than whole scenarios, which the scenario targets cover.
   local max_len=65536
-  cargo +nightly fuzz run -O -a "$t" "corpus/$t" -- \
+  [ "$t" = tfrecord ] && max_len=8192
+  cargo +nightly fuzz run -O -a -s "$SANITIZER" "$t" "corpus/$t" -- \
     -max_total_time="$secs" -timeout=10 -malloc_limit_mb=512 -rss_limit_mb=2048 \
     -max_len="$max_len" -print_final_stats=1 \
     -artifact_prefix="artifacts/$t/" >"logs/$t.log" 2>&1 || true

@@ -2,6 +2,8 @@
 //! read as an AdamW state (see that module for what must hold).
 #![no_main]
 
+extern crate ptr_fuzz;
+
 use std::sync::Mutex;
 
 use ptr_backend_cpu::CpuAutodiff;

@@ -2,6 +2,8 @@
 //! scenario (for which the seed submission was made), when the fixtures are present.
 #![no_main]
 
+extern crate ptr_fuzz;
+
 use std::sync::OnceLock;
 
 use ptr_models::scenario::{read_scenarios, Scenario};

@@ -1,4 +1,6 @@
 //! `ptr_models::fuzzing::tfrecord` on every input (see that module for what must hold).
 #![no_main]
 
+extern crate ptr_fuzz;
+
 libfuzzer_sys::fuzz_target!(|data: &[u8]| ptr_models::fuzzing::tfrecord(data));

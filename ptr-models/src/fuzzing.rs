@@ -67,8 +67,7 @@ pub fn tfrecord(data: &[u8]) {
     // Every record, good or bad, consumes at least one byte (a resync scan moves on by one).
     let bound = data.len() + 2;
     let mut framed = 0u64;
-    let mut ended_by_framing = false;
-    for item in ScenarioReader::from_reader(Cursor::new(data.to_vec()), SOURCE) {
+    for item in ScenarioReader::from_bufread(Cursor::new(data.to_vec()), SOURCE) {
         framed += 1;
         assert!(
             framed as usize <= bound,
@@ -77,13 +76,12 @@ pub fn tfrecord(data: &[u8]) {
         if let Err(e) = &item {
             assert_named(&e.to_string(), SOURCE);
             if !is_record_level(e) {
-                ended_by_framing = true;
-                framed -= 1;
+                framed -= 1; // the error that ended the stream frames no record
             }
         }
     }
     let mut skipping =
-        ScenarioReader::from_reader(Cursor::new(data.to_vec()), SOURCE).skip_bad(true);
+        ScenarioReader::from_bufread(Cursor::new(data.to_vec()), SOURCE).skip_bad(true);
     let mut n = 0usize;
     for item in skipping.by_ref() {
         n += 1;
@@ -113,7 +111,6 @@ pub fn tfrecord(data: &[u8]) {
     }
     match counted {
         Ok(c) if !gz => {
-            let _ = ended_by_framing;
             assert_eq!(
                 c, framed,
                 "count_records and the reader disagree on the framed records"
@@ -275,8 +272,11 @@ pub fn config_json(data: &[u8]) {
         }
         Err(e) => assert_named(&e.to_string(), SOURCE),
     }
-    if let Err(e) = parse_config::<Recipe>(text, path) {
-        assert_named(&e.to_string(), SOURCE);
+    match parse_config::<Recipe>(text, path) {
+        Ok(r) => {
+            let _ = r.check();
+        }
+        Err(e) => assert_named(&e.to_string(), SOURCE),
     }
     if let Err(e) = parse_config::<TrainerState>(text, path) {
         assert_named(&e.to_string(), SOURCE);
@@ -478,6 +478,23 @@ mod tests {
             put("tfrecord", &format!("{name}.tfrecord"), &w.into_inner());
             all.write_record(&bytes).unwrap();
         }
+        // Small records for the framing: two short payloads, one with a broken data checksum,
+        // one empty; plain and gzip.
+        let mut small = TfRecordWriter::new(Vec::new());
+        small.write_record(b"\x2a\x03abc").unwrap();
+        small.write_record(&[]).unwrap();
+        small.write_record(&[0x12, 0x02, 0x08, 0x01]).unwrap();
+        let mut small = small.into_inner();
+        let n = small.len();
+        small[n - 1] ^= 0xff;
+        put("tfrecord", "small_records.tfrecord", &small);
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        std::io::Write::write_all(&mut gz, &small).unwrap();
+        put(
+            "tfrecord",
+            "small_records.tfrecord.gz",
+            &gz.finish().unwrap(),
+        );
         let all = all.into_inner();
         put("tfrecord", "all.tfrecord", &all);
         let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());

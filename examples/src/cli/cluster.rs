@@ -18,8 +18,8 @@ pub struct Args {
     pub scenarios: String,
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 64)]
-    pub k: usize,
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
+    pub k: u32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Skip bad records instead of failing.
@@ -47,7 +47,7 @@ pub fn run(a: Args) -> Result<(), Box<dyn Error>> {
         }
         n += 1;
     }
-    let ip = col.cluster(a.k, a.seed);
+    let ip = col.cluster(a.k as usize, a.seed);
     for (name, pts) in col.per_type.iter().chain(&col.per_vehicle_command) {
         eprintln!("{name}: {} endpoints", pts.len());
     }

@@ -65,15 +65,19 @@ pub struct Args {
     #[arg(long)]
     pub output: Option<PathBuf>,
     /// With --checkpoint: scenes read and featurised together (the streamed evaluation holds
-    /// one window in memory).
-    #[arg(long, default_value_t = 32)]
-    pub window: usize,
-    /// With --checkpoint: center agents per forward, packed across scenes.
-    #[arg(long, default_value_t = 16)]
-    pub batch_agents: usize,
+    /// one window in memory); default 32.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub window: Option<u32>,
+    /// With --checkpoint: center agents per forward, packed across scenes; default 16.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub batch_agents: Option<u32>,
 }
 
 pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
+    // clap's `requires` does not fire for these (the arguments sit in conflict groups).
+    if args.checkpoint.is_none() && (args.window.is_some() || args.batch_agents.is_some()) {
+        return Err("--window and --batch-agents apply to --checkpoint only".into());
+    }
     let reader = DatasetReader::open(&args.scenarios)?.skip_bad(args.skip_bad);
     let json = if let Some(ckpt) = &args.checkpoint {
         let model = load_mtr_checkpoint::<ptr_backend_cpu::CpuBackend<f32>>(ckpt, None)?;
@@ -93,8 +97,8 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
         if !args.planning {
             // Motion metrics only: streamed (one window of scenes in memory).
             let cfg = StreamEvalConfig {
-                window: args.window,
-                batch_agents: args.batch_agents,
+                window: args.window.unwrap_or(32) as usize,
+                batch_agents: args.batch_agents.unwrap_or(16) as usize,
             };
             let mut reader = reader;
             let ev = evaluate_mtr_stream(&model, reader.by_ref(), &sample, &cfg, |n| {
@@ -114,7 +118,7 @@ pub fn run(args: Args) -> Result<(), Box<dyn Error>> {
                 ev.scenes_per_s(),
                 ev.center_agents as f64 / ev.seconds.max(1e-9),
                 ev.forwards,
-                args.batch_agents
+                args.batch_agents.unwrap_or(16)
             );
             for s in &ev.skipped {
                 eprintln!("skipped (could not be featurised) {s}");

@@ -161,6 +161,7 @@ impl TrainArgs {
             };
             r.schedule = Schedule::Cosine { steps, min_factor };
         }
+        r.check()?;
         Ok(r)
     }
 

@@ -34,7 +34,7 @@ pub struct Args {
     #[arg(long, default_value_t = 60.0)]
     pub radius: f64,
     /// Image size in pixels.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(16..=16384))]
     pub size: u32,
     /// Output picture, `.png` or `.svg`.
     #[arg(long)]

@@ -229,7 +229,7 @@ fn every_subcommand_fails_cleanly_on_bad_files_and_arguments() {
                 "--state-dict".into(),
                 "{F}".into(),
                 "--config".into(),
-                "tiny".into(),
+                "official-small".into(),
                 "--out".into(),
                 t("imported"),
                 "--intention-points".into(),
@@ -347,6 +347,20 @@ fn every_subcommand_fails_cleanly_on_bad_files_and_arguments() {
                 &good,
                 "--submission",
                 &sub,
+                "--window",
+                "8",
+            ]
+            .map(String::from)
+            .to_vec(),
+        ),
+        (
+            "ptr",
+            [
+                "evaluate",
+                "--scenarios",
+                &good,
+                "--checkpoint",
+                &t("a-directory"),
                 "--window",
                 "0",
             ]

@@ -286,6 +286,8 @@ fn a_corrupt_shard_in_the_middle_of_a_data_run_is_skipped_and_counted() {
             "0",
             "--batch-size",
             "2",
+            "--log-every",
+            "1",
         ];
         let o = out.to_str().unwrap();
         a.extend(["--out", o]);

@@ -146,6 +146,8 @@ pub enum SubmissionError {
         path: PathBuf,
         source: prost::DecodeError,
     },
+    #[error("{}: empty file (0 bytes), not a submission", path.display())]
+    Empty { path: PathBuf },
     #[error("submission has unknown submission_type {0}")]
     UnknownType(i32),
     #[error("{}: submission_type {found} differs from the first file's {expected}", path.display())]
@@ -195,6 +197,12 @@ pub fn read_submission(path: &Path) -> Result<MotionChallengeSubmission, Submiss
         path: path.to_path_buf(),
         source,
     })?;
+    // Zero bytes decode as a valid, empty protobuf: surely a failed write, not a submission.
+    if bytes.is_empty() {
+        return Err(SubmissionError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
     decode_submission(&bytes, path)
 }
 

@@ -97,6 +97,12 @@ impl ScenarioReader {
         Self::from_stream(Box::new(BufReader::with_capacity(1 << 18, r)), name)
     }
 
+    /// Reads from a buffered stream as it is (no buffer of its own: bytes in memory, `&[u8]`,
+    /// need none); `name` appears in errors.
+    pub fn from_bufread(r: impl BufRead + Send + 'static, name: impl Into<PathBuf>) -> Self {
+        Self::from_stream(Box::new(r), name)
+    }
+
     fn from_stream(s: Box<dyn BufRead + Send>, name: impl Into<PathBuf>) -> Self {
         Self {
             records: TfRecordReader::new(s, name),

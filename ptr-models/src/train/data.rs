@@ -20,6 +20,12 @@ pub enum DataError {
         "{glob}: one shard cannot be split into streamed training and held-out scenes; give --val"
     )]
     SingleShard { glob: String },
+    #[error("{glob}: no scenario could be read ({skipped} bad records skipped; first: {first})")]
+    NoScenes {
+        glob: String,
+        skipped: u64,
+        first: String,
+    },
     #[error("synthetic scenes in {}: {source}", dir.display())]
     Synthetic { dir: PathBuf, source: ScenarioError },
     #[error("{}: {source}", path.display())]
@@ -55,6 +61,13 @@ pub fn load_glob_skipping(glob: &str, notes: &mut Vec<String>) -> Result<Vec<Sce
         .collect::<Result<Vec<_>, _>>()
         .map_err(read)?;
     let report = reader.report();
+    if scenes.is_empty() {
+        return Err(DataError::NoScenes {
+            glob: glob.into(),
+            skipped: report.skipped,
+            first: report.errors.first().cloned().unwrap_or_default(),
+        });
+    }
     if report.skipped > 0 {
         let first: Vec<&str> = report.errors.iter().take(3).map(String::as_str).collect();
         notes.push(format!(

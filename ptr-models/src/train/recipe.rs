@@ -109,6 +109,13 @@ pub enum RecipeError {
     Unknown { name: String },
     #[error(transparent)]
     File(#[from] RecordError),
+    #[error("recipe `{recipe}`: {key} = {value}: {why}")]
+    Field {
+        recipe: String,
+        key: &'static str,
+        value: String,
+        why: &'static str,
+    },
 }
 
 impl Recipe {
@@ -216,9 +223,57 @@ impl Recipe {
         Self::load(p)
     }
 
-    /// A recipe file (strict; absent keys from `cpu`).
+    /// A recipe file (strict; absent keys from `cpu`; checked).
     pub fn load(path: &Path) -> Result<Self, RecipeError> {
-        Ok(load_config(path)?)
+        let r: Self = load_config(path)?;
+        r.check()?;
+        Ok(r)
+    }
+
+    /// `Ok` when every field is usable (a batch of 0 scenes or a NaN learning rate would only
+    /// fail later, or loop); else the first field that is not.
+    pub fn check(&self) -> Result<(), RecipeError> {
+        let bad = |key, value: &dyn std::fmt::Display, why| {
+            Err(RecipeError::Field {
+                recipe: self.name.clone(),
+                key,
+                value: value.to_string(),
+                why,
+            })
+        };
+        for (key, v) in [
+            ("batch_size", self.batch_size),
+            ("polylines", self.polylines),
+            ("train_scenes", self.train_scenes),
+            ("val_scenes", self.val_scenes),
+        ] {
+            if v == 0 {
+                return bad(key, &v, "must be at least 1");
+            }
+        }
+        if self.epochs == 0 {
+            return bad("epochs", &self.epochs, "must be at least 1");
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", &self.lr, "must be finite and positive");
+        }
+        for (key, v) in [
+            ("weight_decay", self.weight_decay),
+            ("grad_clip", self.grad_clip),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(key, &v, "must be finite and >= 0");
+            }
+        }
+        for (key, v) in [
+            ("output_lr_factor", self.output_lr_factor),
+            ("max_seconds", self.max_seconds),
+        ] {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                return bad(key, &v, "must be finite and positive");
+            }
+        }
+        Ok(())
     }
 
     /// The features of the recipe's samples (`polylines` map polylines per center agent).
