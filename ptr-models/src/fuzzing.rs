@@ -396,7 +396,7 @@ mod tests {
                     .iter()
                     .position(|&k| k == rp.track_index as usize)
                     .unwrap() as i32,
-                ..rp.clone()
+                ..*rp
             })
             .collect();
         t.map_features.truncate(features);
@@ -508,6 +508,22 @@ mod tests {
                 "submission_seed7.binproto",
                 &std::fs::read(p).unwrap(),
             );
+        }
+        // The official MTR weights' header format, with only their smallest tensors.
+        if let Some(p) =
+            crate::scenario::fixtures::require_fixture("mtr/mtr_small_seed0.safetensors")
+        {
+            let mut f = ptr_core::record::read_safetensors(p).unwrap();
+            let mut keys: Vec<(usize, String)> = f
+                .tensors
+                .iter()
+                .map(|(k, t)| (t.numel(), k.clone()))
+                .collect();
+            keys.sort();
+            let keep: Vec<String> = keys.into_iter().take(4).map(|(_, k)| k).collect();
+            f.tensors.retain(|k, _| keep.contains(k));
+            let bytes = to_safetensors_bytes(&f, Path::new("mtr_small_seed0")).unwrap();
+            put("record", "mtr_small_seed0_4_smallest.safetensors", &bytes);
         }
         // The module's own weights, and an AdamW state after one step on it.
         let dev = Default::default();

@@ -226,8 +226,8 @@ mod tests {
             allow_missing: false,
             skip_bad: false,
             output: None,
-            window: 32,
-            batch_agents: 16,
+            window: None,
+            batch_agents: None,
         }
     }
 

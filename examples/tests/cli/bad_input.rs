@@ -1,4 +1,4 @@
-//! Bad input to the tools (issue 20): every `ptr` subcommand and the training example, given a
+//! Bad input to the tools (issue 20): every `ptr` subcommand and the training examples, given a
 //! missing file, an empty file, a directory, a file of the wrong kind (a PNG, a TFRecord where a
 //! submission or weights belong, a submission where a TFRecord belongs) or arguments that do not
 //! fit together, exits non-zero with a clear message and never a panic or a backtrace. A runtime
@@ -315,8 +315,60 @@ fn every_subcommand_fails_cleanly_on_bad_files_and_arguments() {
             ],
             &NOT_OTHER,
         ),
+        (
+            "train_ptr",
+            vec![
+                "--quick".into(),
+                "--data".into(),
+                "{F}".into(),
+                "--out".into(),
+                t("ptr-data"),
+            ],
+            &NOT_SCENARIOS,
+        ),
+        (
+            "train_gameformer",
+            vec![
+                "--quick".into(),
+                "--data".into(),
+                "{F}".into(),
+                "--out".into(),
+                t("gf-data"),
+            ],
+            &NOT_SCENARIOS,
+        ),
+        (
+            "ablate",
+            [
+                "--table", "iv", "--rows", "mtr", "--seeds", "1", "--budget", "1", "--data", "{F}",
+            ]
+            .map(String::from)
+            .into_iter()
+            .chain(["--out".into(), t("ablate-data")])
+            .collect(),
+            &NOT_SCENARIOS,
+        ),
     ];
     let arg_cases: Vec<(&str, Vec<String>)> = vec![
+        ("ablate", ["--table", "nope"].map(String::from).to_vec()),
+        (
+            "ablate",
+            ["--table", "iv", "--rows", "nope", "--out", &t("ab")]
+                .map(String::from)
+                .to_vec(),
+        ),
+        (
+            "train_gameformer",
+            ["--quick", "--config", "nope", "--out", &t("gc")]
+                .map(String::from)
+                .to_vec(),
+        ),
+        (
+            "train_ptr",
+            ["--quick", "--lr", "nan", "--out", &t("pl")]
+                .map(String::from)
+                .to_vec(),
+        ),
         ("ptr", vec!["inspect".into()]),
         ("ptr", vec!["no-such-subcommand".into()]),
         (

@@ -183,7 +183,7 @@ fn killed_runs_resume_to_the_uninterrupted_result() {
             kills += 1;
             in_write += has_partial_write(&out) as u32;
             let step = check_latest_loads(&out).expect("a checkpoint after the first one");
-            assert!(step >= 1 && step <= STEPS);
+            assert!((1..=STEPS).contains(&step));
             continue;
         }
         assert!(status.success(), "run failed:\n{err}");
