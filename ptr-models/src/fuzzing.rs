@@ -168,17 +168,45 @@ pub fn roundtrip(data: &[u8]) {
         decode(&bytes).unwrap_or_else(|e| panic!("re-encoded scenario does not decode: {e}"));
     // Debug text compares NaN fields (allowed where WOMD marks a state invalid) as equal.
     if s != again {
-        assert_eq!(
-            format!("{s:?}"),
-            format!("{again:?}"),
-            "round trip changed the scenario"
+        // Compared as text: NaN (allowed where WOMD marks a state invalid) then equals NaN, and
+        // the sign of a zero is dropped, since the encoder, like prost and proto3, leaves out a
+        // scalar equal to its default and -0.0 == 0.0 (a fuzz find: a -0.0 coordinate reads back
+        // as +0.0, the same number).
+        let (a, b) = (
+            unsigned_zeros(&format!("{s:?}")),
+            unsigned_zeros(&format!("{again:?}")),
         );
+        if let Some(at) = a.bytes().zip(b.bytes()).position(|(x, y)| x != y) {
+            let from = a[..at].char_indices().rev().nth(300).map_or(0, |(i, _)| i);
+            panic!(
+                "round trip changed the scenario at ...{}: {:?} became {:?}",
+                &a[from..at],
+                &a[at..(at + 60).min(a.len())],
+                &b[at..(at + 60).min(b.len())]
+            );
+        }
+        assert_eq!(a.len(), b.len(), "round trip changed the scenario");
     }
     assert_eq!(
         encode_scenario(&again),
         bytes,
         "encoding is not a fixed point"
     );
+}
+
+/// Debug text with every `-0.0` written `0.0` (a number that is exactly minus zero: not `-0.05`).
+fn unsigned_zeros(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find("-0.0") {
+        let after = rest[i + 4..].chars().next();
+        let exact = !after.is_some_and(|c| c.is_ascii_digit() || c == 'e');
+        out.push_str(&rest[..i]);
+        out.push_str(if exact { "0.0" } else { "-0.0" });
+        rest = &rest[i + 4..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// A submission: decoded, converted, and scored against `scenarios` (the shared real scenario in
@@ -339,6 +367,14 @@ mod tests {
             replayed += 1;
         }
         eprintln!("{replayed} regression inputs replayed");
+    }
+
+    #[test]
+    fn signed_zeros_are_dropped_from_the_compared_text() {
+        assert_eq!(
+            unsigned_zeros("x: -0.0, y: -0.05, z: -0.0 }, w: [-0.0], v: -0.0e-5"),
+            "x: 0.0, y: -0.05, z: 0.0 }, w: [0.0], v: -0.0e-5"
+        );
     }
 
     #[test]
