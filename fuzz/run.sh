@@ -22,6 +22,8 @@ all=(tfrecord scenario roundtrip submission record intention_points config_json)
 targets=("${@:-${all[@]}}")
 jobs=${JOBS:-1}
 export SANITIZER=${SANITIZER:-none}
+# The tfrecord target writes each input to a scratch file (the file-based readers): keep it in RAM.
+if [ -z "${TMPDIR:-}" ] && [ -d /dev/shm ]; then export TMPDIR=/dev/shm; fi
 mkdir -p logs corpus artifacts
 cargo +nightly fuzz build -O -a -s "$SANITIZER" >logs/build.log 2>&1 || {
   tail -30 logs/build.log
