@@ -122,6 +122,10 @@ fn judge(tool: &str, out: &std::process::Output, names: Option<&str>) -> Result<
     Ok(())
 }
 
+fn argv(parts: &[&str]) -> Vec<String> {
+    parts.iter().map(|p| p.to_string()).collect()
+}
+
 fn run(exe: &Path, args: &[String]) -> std::process::Output {
     Command::new(exe)
         .args(args)
@@ -142,425 +146,73 @@ fn every_subcommand_fails_cleanly_on_bad_files_and_arguments() {
         .display()
         .to_string();
     // (tool, arguments with {F} for the bad file, the bad kinds)
+    let (d, ipa) = (t("imported"), ip.as_str());
+    #[rustfmt::skip]
     let file_cases: Vec<(&str, Vec<String>, &[Bad])> = vec![
-        ("ptr", vec!["inspect".into(), "{F}".into()], &NOT_SCENARIOS),
+        ("ptr", argv(&["inspect", "{F}"]), &NOT_SCENARIOS),
+        ("ptr", argv(&["synth-stats", "{F}"]), &NOT_SCENARIOS),
+        ("ptr", argv(&["evaluate", "--scenarios", "{F}", "--baseline", "cv"]), &NOT_SCENARIOS),
+        ("ptr", argv(&["evaluate", "--scenarios", &good, "--submission", "{F}"]), &NOT_OTHER),
+        ("ptr", argv(&["evaluate", "--scenarios", &good, "--checkpoint", "{F}"]), &NOT_OTHER),
+        ("ptr", argv(&["cluster", "--scenarios", "{F}", "--out", &t("ip.json"), "--k", "4"]), &NOT_SCENARIOS),
+        ("ptr", argv(&["info", "--config", "{F}"]), &NOT_OTHER),
+        ("ptr", argv(&["features", "--scenario", "{F}", "--out", &t("feat.safetensors")]), &NOT_SCENARIOS),
         (
             "ptr",
-            vec!["synth-stats".into(), "{F}".into()],
-            &NOT_SCENARIOS,
-        ),
-        (
-            "ptr",
-            ["evaluate", "--scenarios", "{F}", "--baseline", "cv"]
-                .map(String::from)
-                .to_vec(),
-            &NOT_SCENARIOS,
-        ),
-        (
-            "ptr",
-            vec![
-                "evaluate".into(),
-                "--scenarios".into(),
-                good.clone(),
-                "--submission".into(),
-                "{F}".into(),
-            ],
+            argv(&["forward", "--config", "tiny", "--weights", "{F}", "--inputs", "{F}", "--out", &t("o.st")]),
             &NOT_OTHER,
         ),
         (
             "ptr",
-            vec![
-                "evaluate".into(),
-                "--scenarios".into(),
-                good.clone(),
-                "--checkpoint".into(),
-                "{F}".into(),
-            ],
+            argv(&["import-mtr", "--state-dict", "{F}", "--config", "official-small", "--out", &d, "--intention-points", ipa]),
             &NOT_OTHER,
         ),
-        (
-            "ptr",
-            vec![
-                "cluster".into(),
-                "--scenarios".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("ip.json"),
-                "--k".into(),
-                "4".into(),
-            ],
-            &NOT_SCENARIOS,
-        ),
-        (
-            "ptr",
-            vec!["info".into(), "--config".into(), "{F}".into()],
-            &NOT_OTHER,
-        ),
-        (
-            "ptr",
-            vec![
-                "features".into(),
-                "--scenario".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("feat.safetensors"),
-            ],
-            &NOT_SCENARIOS,
-        ),
-        (
-            "ptr",
-            vec![
-                "forward".into(),
-                "--config".into(),
-                "tiny".into(),
-                "--weights".into(),
-                "{F}".into(),
-                "--inputs".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("out.safetensors"),
-            ],
-            &NOT_OTHER,
-        ),
-        (
-            "ptr",
-            vec![
-                "import-mtr".into(),
-                "--state-dict".into(),
-                "{F}".into(),
-                "--config".into(),
-                "official-small".into(),
-                "--out".into(),
-                t("imported"),
-                "--intention-points".into(),
-                ip.clone(),
-            ],
-            &NOT_OTHER,
-        ),
-        (
-            "ptr",
-            vec![
-                "visualize".into(),
-                "--scenario".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("v.png"),
-            ],
-            &NOT_SCENARIOS,
-        ),
-        (
-            "ptr",
-            vec![
-                "visualize".into(),
-                "--scenario".into(),
-                good.clone(),
-                "--out".into(),
-                t("v2.png"),
-                "--checkpoint".into(),
-                "{F}".into(),
-            ],
-            &NOT_OTHER,
-        ),
-        (
-            "ptr",
-            vec![
-                "synth".into(),
-                "--out".into(),
-                "{F}".into(),
-                "--scenarios".into(),
-                "1".into(),
-            ],
-            &[Bad::Empty, Bad::Png],
-        ),
+        ("ptr", argv(&["visualize", "--scenario", "{F}", "--out", &t("v.png")]), &NOT_SCENARIOS),
+        ("ptr", argv(&["visualize", "--scenario", &good, "--out", &t("v2.png"), "--checkpoint", "{F}"]), &NOT_OTHER),
+        ("ptr", argv(&["synth", "--out", "{F}", "--scenarios", "1"]), &[Bad::Empty, Bad::Png]),
+        ("train_mtr", argv(&["--quick", "--data", "{F}", "--out", &t("train-data")]), &NOT_SCENARIOS),
+        ("train_mtr", argv(&["--quick", "--config", "{F}", "--out", &t("train-config")]), &NOT_OTHER),
         (
             "train_mtr",
-            vec![
-                "--quick".into(),
-                "--data".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("train-data"),
-            ],
-            &NOT_SCENARIOS,
-        ),
-        (
-            "train_mtr",
-            vec![
-                "--quick".into(),
-                "--config".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("train-config"),
-            ],
-            &NOT_OTHER,
-        ),
-        (
-            "train_mtr",
-            vec![
-                "--recipe".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("train-recipe"),
-            ],
+            argv(&["--recipe", "{F}", "--out", &t("train-recipe")]),
             &[Bad::Missing, Bad::Empty, Bad::Directory, Bad::Png],
         ),
-        (
-            "train_mtr",
-            vec![
-                "--quick".into(),
-                "--resume".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("train-resume"),
-            ],
-            &NOT_OTHER,
-        ),
-        (
-            "train_ptr",
-            vec![
-                "--quick".into(),
-                "--data".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("ptr-data"),
-            ],
-            &NOT_SCENARIOS,
-        ),
-        (
-            "train_gameformer",
-            vec![
-                "--quick".into(),
-                "--data".into(),
-                "{F}".into(),
-                "--out".into(),
-                t("gf-data"),
-            ],
-            &NOT_SCENARIOS,
-        ),
+        ("train_mtr", argv(&["--quick", "--resume", "{F}", "--out", &t("train-resume")]), &NOT_OTHER),
+        ("train_ptr", argv(&["--quick", "--data", "{F}", "--out", &t("ptr-data")]), &NOT_SCENARIOS),
+        ("train_gameformer", argv(&["--quick", "--data", "{F}", "--out", &t("gf-data")]), &NOT_SCENARIOS),
         (
             "ablate",
-            [
-                "--table", "iv", "--rows", "mtr", "--seeds", "1", "--budget", "1", "--data", "{F}",
-            ]
-            .map(String::from)
-            .into_iter()
-            .chain(["--out".into(), t("ablate-data")])
-            .collect(),
+            argv(&["--table", "iv", "--rows", "mtr", "--seeds", "1", "--budget", "1", "--data", "{F}", "--out", &t("ablate-data")]),
             &NOT_SCENARIOS,
         ),
     ];
+    #[rustfmt::skip]
     let arg_cases: Vec<(&str, Vec<String>)> = vec![
-        ("ablate", ["--table", "nope"].map(String::from).to_vec()),
-        (
-            "ablate",
-            ["--table", "iv", "--rows", "nope", "--out", &t("ab")]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "train_gameformer",
-            ["--quick", "--config", "nope", "--out", &t("gc")]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "train_ptr",
-            ["--quick", "--lr", "nan", "--out", &t("pl")]
-                .map(String::from)
-                .to_vec(),
-        ),
-        ("ptr", vec!["inspect".into()]),
-        ("ptr", vec!["no-such-subcommand".into()]),
-        (
-            "ptr",
-            [
-                "evaluate",
-                "--scenarios",
-                &good,
-                "--baseline",
-                "cv",
-                "--submission",
-                &sub,
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            ["evaluate", "--scenarios", &good, "--baseline", "nope"]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "evaluate",
-                "--scenarios",
-                &good,
-                "--submission",
-                &sub,
-                "--window",
-                "8",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "evaluate",
-                "--scenarios",
-                &good,
-                "--checkpoint",
-                &t("a-directory"),
-                "--window",
-                "0",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            ["synth", "--out", &t("s"), "--scenarios", "-3"]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "ptr",
-            ["synth", "--out", &t("s"), "--density", "-1"]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "cluster",
-                "--scenarios",
-                &good,
-                "--out",
-                &t("ip0.json"),
-                "--k",
-                "0",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            ["info", "--model", "nope"].map(String::from).to_vec(),
-        ),
-        (
-            "ptr",
-            ["info", "--config", "nope"].map(String::from).to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "visualize",
-                "--scenario",
-                &good,
-                "--out",
-                &t("v3.png"),
-                "--index",
-                "999",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "visualize",
-                "--scenario",
-                &good,
-                "--out",
-                &t("v4.png"),
-                "--agent",
-                "999",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "visualize",
-                "--scenario",
-                &good,
-                "--out",
-                &t("v5.png"),
-                "--size",
-                "0",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "features",
-                "--scenario",
-                &good,
-                "--out",
-                &t("f.safetensors"),
-                "--scenario-id",
-                "nope",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "features",
-                "--scenario",
-                &good,
-                "--out",
-                &t("f2.safetensors"),
-                "--polylines",
-                "0",
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "ptr",
-            [
-                "forward",
-                "--backend",
-                "nope",
-                "--weights",
-                &sub,
-                "--inputs",
-                &sub,
-                "--out",
-                &t("o.st"),
-            ]
-            .map(String::from)
-            .to_vec(),
-        ),
-        (
-            "train_mtr",
-            ["--quick", "--recipe", "cpu"].map(String::from).to_vec(),
-        ),
-        (
-            "train_mtr",
-            ["--quick", "--commands", "nope", "--out", &t("tc")]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "train_mtr",
-            ["--quick", "--batch-size", "0", "--out", &t("tb")]
-                .map(String::from)
-                .to_vec(),
-        ),
-        (
-            "train_mtr",
-            ["--quick", "--stream", "--out", &t("ts")]
-                .map(String::from)
-                .to_vec(),
-        ),
+        ("ablate", argv(&["--table", "nope"])),
+        ("ablate", argv(&["--table", "iv", "--rows", "nope", "--out", &t("ab")])),
+        ("train_gameformer", argv(&["--quick", "--config", "nope", "--out", &t("gc")])),
+        ("train_ptr", argv(&["--quick", "--lr", "nan", "--out", &t("pl")])),
+        ("ptr", argv(&["inspect"])),
+        ("ptr", argv(&["no-such-subcommand"])),
+        ("ptr", argv(&["evaluate", "--scenarios", &good, "--baseline", "cv", "--submission", &sub])),
+        ("ptr", argv(&["evaluate", "--scenarios", &good, "--baseline", "nope"])),
+        ("ptr", argv(&["evaluate", "--scenarios", &good, "--submission", &sub, "--window", "8"])),
+        ("ptr", argv(&["evaluate", "--scenarios", &good, "--checkpoint", &t("a-directory"), "--window", "0"])),
+        ("ptr", argv(&["synth", "--out", &t("s"), "--scenarios", "-3"])),
+        ("ptr", argv(&["synth", "--out", &t("s"), "--density", "-1"])),
+        ("ptr", argv(&["cluster", "--scenarios", &good, "--out", &t("ip0.json"), "--k", "0"])),
+        ("ptr", argv(&["info", "--model", "nope"])),
+        ("ptr", argv(&["info", "--config", "nope"])),
+        ("ptr", argv(&["visualize", "--scenario", &good, "--out", &t("v3.png"), "--index", "999"])),
+        ("ptr", argv(&["visualize", "--scenario", &good, "--out", &t("v4.png"), "--agent", "999"])),
+        ("ptr", argv(&["visualize", "--scenario", &good, "--out", &t("v5.png"), "--size", "0"])),
+        ("ptr", argv(&["features", "--scenario", &good, "--out", &t("f.st"), "--scenario-id", "nope"])),
+        ("ptr", argv(&["features", "--scenario", &good, "--out", &t("f2.st"), "--polylines", "0"])),
+        ("ptr", argv(&["forward", "--backend", "nope", "--weights", &sub, "--inputs", &sub, "--out", &t("o2.st")])),
+        ("train_mtr", argv(&["--quick", "--recipe", "cpu"])),
+        ("train_mtr", argv(&["--quick", "--commands", "nope", "--out", &t("tc")])),
+        ("train_mtr", argv(&["--quick", "--batch-size", "0", "--out", &t("tb")])),
+        ("train_mtr", argv(&["--quick", "--stream", "--out", &t("ts")])),
     ];
     let exe = |tool: &str| match tool {
         "ptr" => PathBuf::from(env!("CARGO_BIN_EXE_ptr")),

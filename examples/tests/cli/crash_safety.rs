@@ -108,11 +108,8 @@ fn has_partial_write(out: &Path) -> bool {
     let Ok(rd) = std::fs::read_dir(out.join("checkpoints")) else {
         return false;
     };
-    rd.filter_map(|e| e.ok()).any(|e| {
-        e.file_name()
-            .to_str()
-            .is_some_and(|n| n.ends_with(".tmp") || n.contains(".tmp"))
-    })
+    rd.filter_map(|e| e.ok())
+        .any(|e| e.file_name().to_str().is_some_and(|n| n.contains(".tmp")))
 }
 
 fn latest_step_on_disk(out: &Path) -> Option<u64> {
@@ -153,7 +150,7 @@ fn killed_runs_resume_to_the_uninterrupted_result() {
         }
         let mut child = Command::new(&exe)
             .args(&a)
-            .env("PTR_FAULT_CHECKPOINT_PAUSE_MS", "15")
+            .env("PTR_FAULT_CHECKPOINT_PAUSE_MS", "30")
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -253,7 +250,7 @@ fn a_diverging_run_stops_naming_the_batch_and_keeps_a_good_checkpoint() {
     assert!(logged.keys().all(|&s| s <= bad_step), "{logged:?}");
 }
 
-/// Writes `bytes` over the middle of `path`.
+/// Overwrites 64 bytes in the middle of `path`.
 fn corrupt_middle(path: &Path) {
     let mut b = std::fs::read(path).unwrap();
     let mid = b.len() / 2;

@@ -89,11 +89,12 @@ pub fn save_checkpoint<B: AutodiffBackend, M: Module<B>>(
     let tmp = dir.join(format!(".{name}.tmp"));
     // Half-written checkpoints of a killed process (never taken for checkpoints: they are not
     // `ckpt-*`) are cleared here.
-    for stale in entries(dir)?.into_iter().filter(|p| is_partial(p)) {
-        std::fs::remove_dir_all(&stale).map_err(io(&stale))?;
-    }
-    for stale in entries(dir)?.into_iter().filter(|p| is_partial_latest(p)) {
-        std::fs::remove_file(&stale).map_err(io(&stale))?;
+    for stale in entries(dir)? {
+        if is_partial(&stale) {
+            std::fs::remove_dir_all(&stale).map_err(io(&stale))?;
+        } else if is_partial_latest(&stale) {
+            std::fs::remove_file(&stale).map_err(io(&stale))?;
+        }
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     let pause = fault_pause();
